@@ -1,0 +1,201 @@
+"""The ``handoverkit`` command: a thin map onto the configs of the Python API.
+
+Nothing is computed here: each subcommand builds a config, calls the library
+and prints what it returns. Errors of the :class:`HandoverError` hierarchy
+become a one-line message on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from handoverkit import __version__
+from handoverkit.errors import HandoverError, NotAvailableError
+
+# Threaded BLAS on 6x7 matrices is slower than single-threaded (DESIGN.md);
+# set before numpy is imported by the library modules below.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+EXIT_OK = 0
+EXIT_ERROR = 2
+
+_DESCRIPTION = """\
+handoverkit: fluid object handovers between robots and people.
+
+Run a simulated handover against a compliant simulated human and score it with
+the field's metrics (load share, passing time, internal wrench); benchmark
+controllers over many seeded trials; learn skills from demonstrations.
+"""
+
+
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "run",
+        help="run one handover trial and print its metrics",
+        description=(
+            "Run one trial of SCENARIO and print a summary table of its metrics. "
+            "'r2h' (robot gives to the simulated human) and 'h2r' (human gives to "
+            "the robot) run the MuJoCo world; 'synthetic' runs the load-share "
+            "estimator on a synthetic wrench stream (no physics). With --out, "
+            "writes DIR/metrics.json, DIR/trial.mcap (opens in Foxglove) and "
+            "DIR/timeline.png."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "scenario", nargs="?", default="r2h", help="scenario name (see 'handoverkit list')"
+    )
+    p.add_argument(
+        "--controller", default=None, help="robot controller name (see 'handoverkit list')"
+    )
+    p.add_argument(
+        "--object", dest="object_name", default=None, help="object name from the registry"
+    )
+    p.add_argument("--seed", type=int, default=None, help="trial seed: same seed, same trial")
+    p.add_argument("--human-profile", default=None, help="simulated human profile name")
+    p.add_argument("--config", type=Path, default=None, help="TOML file overriding any parameter")
+    p.add_argument(
+        "--out", type=Path, default=None, help="output folder for metrics, recording, plots"
+    )
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
+    p.add_argument("--video", action="store_true", help="also render DIR/trial.mp4 (needs GL)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="run many seeded trials and report metric statistics",
+        description=(
+            "Benchmark a controller over many seeded trials of a scenario and "
+            "report mean and spread of every metric. Not available yet: it arrives "
+            "with the benchmark issue; until then use 'handoverkit run' per seed."
+        ),
+    )
+    p.add_argument("scenario", nargs="?", default="r2h")
+    p.add_argument("--controller", default=None)
+    p.add_argument("--trials", type=int, default=20)
+    p.set_defaults(func=_cmd_not_yet, what="'handoverkit bench'")
+
+
+def _add_learn(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "learn",
+        help="learn a skill (GMM/GMR dynamics, DMP policy) from demonstrations",
+        description=(
+            "Fit the coupled dynamical systems of the fluid controller (GMM/GMR) or a "
+            "DMP handover policy (PI^BB) from recorded demonstrations. Not available "
+            "yet: it arrives with the learning issues."
+        ),
+    )
+    p.add_argument("method", nargs="?", default="cds")
+    p.add_argument("demos", nargs="*", type=Path)
+    p.set_defaults(func=_cmd_not_yet, what="'handoverkit learn'")
+
+
+def _add_list(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "list",
+        help="list scenarios, controllers, objects and human profiles",
+        description="List every registered scenario, controller, object and human profile.",
+    )
+    p.add_argument(
+        "what",
+        nargs="?",
+        default="all",
+        choices=["all", "scenarios", "controllers", "objects", "profiles"],
+    )
+    p.set_defaults(func=_cmd_list)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``handoverkit`` command."""
+    parser = argparse.ArgumentParser(
+        prog="handoverkit",
+        description=_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"handoverkit {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="{run,bench,learn,list}")
+    _add_run(sub)
+    _add_bench(sub)
+    _add_learn(sub)
+    _add_list(sub)
+    return parser
+
+
+def _cmd_not_yet(args: argparse.Namespace) -> int:
+    raise NotAvailableError(f"{args.what} is not implemented yet; no result was produced")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from handoverkit.runner import RunOptions, run, summary_table
+
+    overrides = {
+        "controller": args.controller,
+        "object": args.object_name,
+        "seed": args.seed,
+        "human_profile": args.human_profile,
+    }
+    options = RunOptions(
+        scenario=args.scenario,
+        config_path=args.config,
+        overrides={k: v for k, v in overrides.items() if v is not None},
+        out_dir=args.out,
+        video=args.video,
+        progress=not (args.quiet or args.json),
+    )
+    result = run(options)
+    if args.json:
+        print(json.dumps(result.metrics, indent=2, sort_keys=True, allow_nan=False))
+    else:
+        from rich.console import Console
+
+        console = Console()
+        console.print(summary_table(result))
+        for note in result.notes:
+            console.print(note)
+    return EXIT_OK
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from handoverkit.runner import registries
+
+    console = Console()
+    for title, entries in registries().items():
+        if args.what not in ("all", title):
+            continue
+        console.print(f"[bold]{title}[/bold]")
+        for name, doc in entries.items():
+            console.print(f"  {name:<16} {doc}")
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``handoverkit`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return EXIT_ERROR
+    try:
+        return int(args.func(args))
+    except HandoverError as exc:
+        print(f"handoverkit: error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print("handoverkit: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,151 @@
+"""Force-controlled parallel-jaw gripper with a finite finger speed.
+
+The control law (per finger ``i``, written in closing coordinates: ``s_i =
+-dq_i`` is the closing speed, ``v = HandParams.finger_speed_mps`` the speed
+limit, ``F_max = HandParams.max_grip_force_N``):
+
+Closing, commanded squeeze ``F = min(F_cmd, F_max) > 0``:
+
+    g_i = clip(K (v - s_i), -F_max, F),      K = F / v
+    f_i = min(g_i, g_j + F_touch)            (j the other finger)
+
+``g_i`` is the force-speed line of a current-limited drive: ``F`` at stall
+(``s = 0``), zero at the speed limit, so a free finger accelerates toward ``v``
+and settles there from below (never faster), and a blocked finger pushes with
+exactly ``F``; when the object pushes the finger open (``s < 0``) the force
+stays at ``F`` (force control, no extra stiffness). The coupling ``f_i <= g_j +
+F_touch`` keeps the hand from shoving the object sideways: while one finger
+already touches the object and the other still travels, the touching finger
+only presses with what the travelling finger needs plus a light
+``F_touch`` (default 1 N); once both are blocked both push with ``F``, so the
+net sideways force on the object is zero. The law is continuous
+(piecewise linear) in the finger speeds.
+
+Opening, ``F_cmd == 0``: both fingers track the opening speed
+``v_open = v min(1, (w_max - width) / (2 d_slow))`` with
+``g = clip(K_o (v_open - dq_i), -F_max, F_max)``, ``K_o = F_max / v``, so they
+open at ``v`` and slow down over the last ``d_slow`` (2 mm) before the full
+stroke instead of slamming into the stop.
+
+Discrete-time stability. The velocity gain ``K`` reaches ``F_max / v`` (1400 N
+s/m for the Franka Hand). With the control held constant over a tick ``dt``,
+the speed error shrinks by ``1 - dt K / m`` per tick, ``m`` the finger's mass
+plus its reflected drive inertia (``finger_armature_kg``), so ``m >= dt F_max
+/ v`` keeps it monotone (no overshoot beyond the speed limit). Real
+spindle- or gear-driven grippers have reflected inertias of that order or
+larger; :class:`GripperController` refuses a hand that breaks the bound.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from handoverkit.errors import ConfigError, InputError, require_finite
+from handoverkit.sim.panda import HandParams
+
+_D_SLOW_M = 0.002  # m, opening slow-down distance per finger
+
+
+class GripperController:
+    """Commanded grip force -> the two finger actuator forces, one call per tick.
+
+    Args:
+        hand: the hand's parameters.
+        dt_s: control period, s (the physics step it is held over).
+        touch_force_N: light contact force a finger may press with while the
+            other finger is still travelling, N.
+
+    Raises:
+        ConfigError: bad arguments, or a finger drive too light for ``dt_s``
+            (see the module docstring).
+    """
+
+    def __init__(
+        self, hand: HandParams, *, dt_s: float = 0.001, touch_force_N: float = 1.0
+    ) -> None:
+        require_finite("GripperController.dt_s", dt_s)
+        require_finite("GripperController.touch_force_N", touch_force_N)
+        if not dt_s > 0:
+            raise ConfigError(f"GripperController.dt_s: expected > 0, got {dt_s}")
+        if touch_force_N < 0:
+            raise ConfigError(
+                f"GripperController.touch_force_N: expected >= 0, got {touch_force_N}"
+            )
+        m_eff = hand.finger_mass_kg + hand.finger_armature_kg
+        m_min = dt_s * hand.max_grip_force_N / hand.finger_speed_mps
+        if m_eff < m_min:
+            raise ConfigError(
+                f"GripperController: finger mass + armature {m_eff:.3g} kg too small for "
+                f"dt_s={dt_s} (speed loop gain {hand.max_grip_force_N / hand.finger_speed_mps:.4g} "
+                "N s/m): expected HandParams.finger_armature_kg >= "
+                f"{m_min - hand.finger_mass_kg:.3g}"
+            )
+        self.hand = hand
+        self.dt_s = float(dt_s)
+        self.touch_force_N = float(touch_force_N)
+        self._f_max = float(hand.max_grip_force_N)
+        self._v = float(hand.finger_speed_mps)
+        self._w_max = float(hand.max_width_m)
+        self._k_open = self._f_max / self._v
+
+    def step(
+        self,
+        width: float,
+        finger_q: np.ndarray,
+        finger_qd: np.ndarray,
+        grip_force_cmd_N: float,
+    ) -> np.ndarray:
+        """Finger actuator forces for this tick.
+
+        Args:
+            width: current hand width (distance between the pads), m.
+            finger_q: finger openings ``(left, right)``, ``(2,)``, m (0 = closed).
+                Only checked; the law uses ``width`` and the speeds.
+            finger_qd: finger opening speeds, ``(2,)``, m/s (positive opens).
+            grip_force_cmd_N: desired squeeze force, N, ``>= 0``; 0 opens the
+                hand; values above ``max_grip_force_N`` saturate.
+
+        Returns:
+            ``ctrl``, ``(2,)``, N: force of each finger actuator along its
+            opening axis (negative closes), for ``Arm.set_finger_forces``.
+
+        Raises:
+            InputError: non-finite inputs or a negative grip force.
+        """
+        F = float(grip_force_cmd_N)
+        if not F >= 0.0:  # also rejects NaN
+            raise InputError(f"GripperController.step.grip_force_cmd_N: expected >= 0, got {F}")
+        w = float(width)
+        qd_l, qd_r = float(finger_qd[0]), float(finger_qd[1])
+        if not (
+            math.isfinite(w)
+            and math.isfinite(qd_l)
+            and math.isfinite(qd_r)
+            and math.isfinite(float(finger_q[0]))
+            and math.isfinite(float(finger_q[1]))
+            and math.isfinite(F)
+        ):
+            raise InputError(
+                f"GripperController.step: expected finite inputs, got width={w}, "
+                f"finger_q={finger_q!r}, finger_qd={finger_qd!r}, grip_force_cmd_N={F}"
+            )
+        f_max, v = self._f_max, self._v
+        if F > 0.0:
+            F = min(F, f_max)
+            k = F / v
+            # closing speed s = -qd, so v - s = v + qd
+            g_l = min(max(k * (v + qd_l), -f_max), F)
+            g_r = min(max(k * (v + qd_r), -f_max), F)
+            f_l = min(g_l, g_r + self.touch_force_N)
+            f_r = min(g_r, g_l + self.touch_force_N)
+            return np.array([-f_l, -f_r])
+        v_open = v * min(1.0, max(0.0, self._w_max - w) / (2.0 * _D_SLOW_M))
+        k = self._k_open
+        return np.array(
+            [
+                min(max(k * (v_open - qd_l), -f_max), f_max),
+                min(max(k * (v_open - qd_r), -f_max), f_max),
+            ]
+        )

@@ -1,0 +1,82 @@
+"""Robot handover controllers, one module each; every one is a Party.
+
+The registry :data:`CONTROLLERS` maps a name to a factory taking a
+:class:`ControllerContext` (what a controller may know before the trial: its
+role, the object's physical properties, its hand, the control period and its
+start pose; never simulator state) and a dict of parameter overrides.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from handoverkit.errors import ConfigError
+from handoverkit.party import Party, Role
+
+
+@dataclass(frozen=True)
+class ControllerContext:
+    """What a robot controller knows before the trial starts.
+
+    Attributes:
+        role: giver or receiver.
+        object: the object's :class:`~handoverkit.objects.ObjectSpec` (the
+            fluid controller of seed 000 assumes a known mass; grasp offsets
+            say where each party holds it).
+        hand: the robot hand's parameters (max force, width, mass).
+        dt_s: control period, s.
+        start_pos: TCP start position, m; ``start_quat`` its orientation.
+        retract_pos: where to go after the handover, m.
+        t_go_s: nominal time of the start signal (the "go" cue is authoritative).
+    """
+
+    role: Role
+    object: Any
+    hand: Any
+    dt_s: float
+    start_pos: np.ndarray
+    start_quat: np.ndarray
+    retract_pos: np.ndarray
+    t_go_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    """A registered controller: its factory and one line of description."""
+
+    factory: Callable[[ControllerContext, dict[str, Any]], Party]
+    description: str
+
+
+def _threshold(context: ControllerContext, overrides: dict[str, Any]) -> Party:
+    from handoverkit.config import replace_from_dict
+    from handoverkit.controllers.threshold import ThresholdController, ThresholdParams
+
+    params = replace_from_dict(ThresholdParams(), overrides, where="controller_params")
+    return ThresholdController(context, params)
+
+
+CONTROLLERS: dict[str, ControllerEntry] = {
+    "threshold": ControllerEntry(
+        _threshold,
+        "seed 000 VI-3 baseline: approach, stop 0.1 m short, open when load share < 0.2",
+    ),
+}
+
+
+def make_controller(name: str, context: ControllerContext, overrides: dict[str, Any]) -> Party:
+    """Build the controller registered as ``name``.
+
+    Raises:
+        ConfigError: unknown name (the message lists the registered ones).
+    """
+    entry = CONTROLLERS.get(name)
+    if entry is None:
+        raise ConfigError(
+            f"controller: unknown {name!r}; valid controllers are {sorted(CONTROLLERS)}"
+        )
+    return entry.factory(context, dict(overrides))

@@ -1,0 +1,280 @@
+"""The threshold-based baseline handover controller (seed 000 VI-3).
+
+As **giver** the robot "first applies a constant grip force (the same as in
+our controller) to grasp the object. Then the robot approaches the handover
+pose and stops at a distance of 0.1 m from it. The robot waits until the
+sensed load share is lower than a hand-tuned threshold of alpha_g = 0.2 and
+then completely opens the hand in an open-loop fashion." As **receiver** it
+does the mirror: approach the object in the partner's hand with the hand
+open, close when the fingers touch it, and pull back once it is grasped.
+
+Everything it uses is sensed: the partner's hand from the tracker (the
+handover pose is predicted from it, seed 000 V-C), its own load share from
+the wrist F/T sensor tared during the static calibration period (seed 000
+VI-2), contact from its finger-force pads. The phases are discrete by
+design: this is the switching strategy the fluid controller is compared with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from handoverkit.controllers import ControllerContext
+from handoverkit.errors import ConfigError
+from handoverkit.estimation.handover_pose import HandoverPoseParams, HandoverPosePredictor
+from handoverkit.estimation.load_share import LoadShareEstimator, LoadShareParams
+from handoverkit.motion.target_shaper import TargetShaper
+from handoverkit.party import Command, Observation, Role
+from handoverkit.spatial import rotate
+
+
+@dataclass(frozen=True)
+class ThresholdParams:
+    """Parameters of the threshold baseline (defaults from seed 000 VI-3).
+
+    Attributes:
+        grip_force_N: constant grip force while holding, N.
+        stop_distance_m: the giver stops this far short of the predicted
+            handover pose (0.1 m in seed 000 VI-3).
+        release_alpha: open the hand when the sensed own load share drops
+            below this (0.2 in seed 000 VI-3).
+        contact_force_N: finger normal force that counts as touching, N.
+        grasped_fraction: the receiver counts the object as grasped when the
+            sensed grip reaches this fraction of ``grip_force_N``.
+        arrive_tol_m: distance to the approach goal that counts as arrived.
+        approach_speed_mps: speed limit of the commanded target, m/s.
+        pregrasp_m: a receiver stops this far back along its approach axis
+            before the final advance onto the object, m.
+        pull_distance_m: how far a receiver pulls back once grasped, m.
+        retract_delay_s: a giver waits this long after opening before retracting.
+        stiffness: Cartesian stiffness ``[k_p x3, k_o x3]``, N/m and N m/rad.
+    """
+
+    grip_force_N: float = 20.0
+    stop_distance_m: float = 0.10
+    release_alpha: float = 0.2
+    contact_force_N: float = 1.5
+    grasped_fraction: float = 0.8
+    arrive_tol_m: float = 0.01
+    approach_speed_mps: float = 0.35
+    pregrasp_m: float = 0.06
+    pull_distance_m: float = 0.20
+    retract_delay_s: float = 0.3
+    stiffness: tuple[float, ...] = (600.0, 600.0, 600.0, 30.0, 30.0, 30.0)
+
+    def __post_init__(self) -> None:
+        positive = (
+            "grip_force_N",
+            "contact_force_N",
+            "arrive_tol_m",
+            "approach_speed_mps",
+        )
+        for name in positive:
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigError(f"ThresholdParams.{name}: expected > 0, got {v!r}")
+        for name in ("stop_distance_m", "pregrasp_m", "pull_distance_m", "retract_delay_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ConfigError(f"ThresholdParams.{name}: expected >= 0, got {v!r}")
+        if not 0.0 < self.release_alpha < 1.0:
+            raise ConfigError(
+                f"ThresholdParams.release_alpha: expected in (0, 1), got {self.release_alpha!r}"
+            )
+        if not 0.0 < self.grasped_fraction <= 1.0:
+            raise ConfigError(
+                "ThresholdParams.grasped_fraction: expected in (0, 1], "
+                f"got {self.grasped_fraction!r}"
+            )
+        k = np.asarray(self.stiffness, dtype=float)
+        if k.shape != (6,) or np.any(~np.isfinite(k)) or np.any(k < 0):
+            raise ConfigError(
+                f"ThresholdParams.stiffness: expected 6 finite values >= 0, got {self.stiffness!r}"
+            )
+
+
+class ThresholdController:
+    """Seed 000 VI-3 baseline as a :class:`~handoverkit.party.Party`.
+
+    Giver phases: ``calibrate`` -> ``approach`` -> ``wait`` -> ``release`` ->
+    ``retract``. Receiver phases: ``calibrate`` -> ``approach`` -> ``close``
+    -> ``pull``. Before the "go" cue the arm holds its start pose; between
+    the "calibrate" and "go" cues it feeds the F/T samples to the tare.
+    """
+
+    name = "threshold"
+
+    def __init__(self, context: ControllerContext, params: ThresholdParams | None = None) -> None:
+        self.context = context
+        self.params = params or ThresholdParams()
+        self.role = context.role
+        obj = context.object
+        self._obj = obj
+        self._predictor = HandoverPosePredictor(HandoverPoseParams())
+        hand = context.hand
+        self._estimator = LoadShareEstimator(
+            LoadShareParams(
+                object_mass_kg=float(obj.mass_kg),
+                hand_mass_kg=float(hand.mass_kg + 2.0 * hand.finger_mass_kg),
+                p_ft_hand_com=tuple(hand.com_m),
+                p_ft_grasp=(0.0, 0.0, float(hand.tcp_z_m)),
+            )
+        )
+        self._stiffness = np.asarray(self.params.stiffness, dtype=float)
+        self._q_hand = np.asarray(context.start_quat, dtype=float)
+        self._shaper = TargetShaper(
+            np.asarray(context.start_pos, dtype=float),
+            max_speed_mps=self.params.approach_speed_mps,
+        )
+        # Where the robot holds the object relative to where the partner holds it
+        # (object frame = world frame for the upright object of every scene).
+        own = obj.grasp_offset_giver if self.role is Role.GIVER else obj.grasp_offset_receiver
+        other = obj.grasp_offset_receiver if self.role is Role.GIVER else obj.grasp_offset_giver
+        self._offset_partner_to_own = np.asarray(own, dtype=float) - np.asarray(other, dtype=float)
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        self.phase = "calibrate"
+        self._cal: list[np.ndarray] = []
+        self._cal_q: np.ndarray | None = None
+        self._t_last: float | None = None
+        self._calibrating = False
+        self._calibrated = False
+        self._alpha = 1.0 if self.role is Role.GIVER else 0.0
+        self._t_phase = 0.0
+        self._goal = np.asarray(self.context.start_pos, dtype=float).copy()
+        self._last_partner_stamp = -np.inf
+        self._grip = self.params.grip_force_N if self.role is Role.GIVER else 0.0
+        self._n_bad = 0
+
+    def reset(self, obs: Observation) -> None:
+        """Start a trial holding the current pose."""
+        self._reset_state()
+        self._shaper.reset(obs.p_world_ee)
+        self._goal = obs.p_world_ee.copy()
+        self._t_phase = obs.t_s
+
+    # -- sensing ------------------------------------------------------------
+
+    def _sense(self, obs: Observation) -> None:
+        partner = obs.partner
+        if partner is not None and partner.stamp_s > self._last_partner_stamp:
+            self._last_partner_stamp = partner.stamp_s
+            self._predictor.update(partner.stamp_s, partner.p_world)
+        w = obs.wrench_ft
+        if self._calibrating and w is not None and np.all(np.isfinite(w)):
+            self._cal.append(w.copy())
+            self._cal_q = obs.q_world_ft
+            self._t_last = obs.t_s
+        if self._calibrated:
+            est = self._estimator.update(obs.t_s, w, obs.q_world_ft)
+            if est.valid:
+                self._alpha = float(est.alpha)
+            else:
+                self._n_bad += 1
+
+    def _finish_calibration(self) -> None:
+        self._calibrating = False
+        if self._cal and self._cal_q is not None:
+            self._estimator.calibrate(
+                np.asarray(self._cal),
+                self._cal_q,
+                object_in_hand=self.role is Role.GIVER,
+                t_end_s=self._t_last,
+            )
+            self._calibrated = True
+
+    def _enter(self, phase: str, t: float) -> None:
+        self.phase = phase
+        self._t_phase = t
+
+    # -- the tick -----------------------------------------------------------
+
+    def step(self, obs: Observation) -> Command:
+        """One control tick: sense, advance the phase machine, command."""
+        t = obs.t_s
+        if "calibrate" in obs.cues:
+            self._calibrating = True
+        if "go" in obs.cues:
+            self._finish_calibration()
+            self._enter("approach", t)
+        self._sense(obs)
+        p = self.params
+        if self.role is Role.GIVER:
+            self._giver(obs, t, p)
+        else:
+            self._receiver(obs, t, p)
+        p_cmd, v_cmd = self._shaper.step(self._goal, self.context.dt_s)
+        twist = np.zeros(6)
+        twist[:3] = v_cmd
+        return Command(
+            p_world_target=p_cmd.copy(),
+            q_world_target=self._q_hand,
+            twist_target=twist,
+            stiffness=self._stiffness,
+            grip_force_N=self._grip,
+            phase=self.phase,
+            signals={"alpha_hat": self._alpha},
+        )
+
+    def _predicted_partner(self, obs: Observation) -> np.ndarray | None:
+        if obs.partner is None:
+            return None
+        pred = self._predictor.predict(obs.p_world_ee)
+        return np.asarray(pred.p_world, dtype=float)
+
+    def _giver(self, obs: Observation, t: float, p: ThresholdParams) -> None:
+        if self.phase == "approach":
+            target = self._predicted_partner(obs)
+            if target is not None:
+                # The partner's hand will hold the object's receiver part; the
+                # robot's own grasp point then sits at the offset above it.
+                p_ho = target + self._offset_partner_to_own
+                d = p_ho - obs.p_world_ee
+                dist = float(np.linalg.norm(d))
+                if dist > p.stop_distance_m:
+                    self._goal = p_ho - d / dist * p.stop_distance_m
+            arrived = np.linalg.norm(self._shaper.p - self._goal) < p.arrive_tol_m
+            if arrived and np.linalg.norm(self._shaper.v) < 0.02 and t - self._t_phase > 0.2:
+                self._goal = self._shaper.p.copy()
+                self._enter("wait", t)
+        if self.phase in ("approach", "wait") and self._calibrated:
+            if self._alpha < p.release_alpha:
+                self._grip = 0.0
+                self._goal = self._shaper.p.copy()
+                self._enter("release", t)
+        elif self.phase == "release" and t - self._t_phase >= p.retract_delay_s:
+            self._goal = np.asarray(self.context.retract_pos, dtype=float).copy()
+            self._enter("retract", t)
+
+    def _receiver(self, obs: Observation, t: float, p: ThresholdParams) -> None:
+        approach_axis = rotate(self._q_hand, np.array([0.0, 0.0, 1.0]))
+        fn = obs.finger_normal_N
+        touching = (
+            fn is not None and np.all(np.isfinite(fn)) and float(np.max(fn)) > p.contact_force_N
+        )
+        if self.phase == "approach":
+            target = self._predicted_partner(obs)
+            if target is not None:
+                grasp = target + self._offset_partner_to_own
+                pre = grasp - approach_axis * p.pregrasp_m
+                near_pre = np.linalg.norm(obs.p_world_ee - pre) < 0.03
+                self._goal = grasp if near_pre or self._goal_is_grasp(grasp) else pre
+                if touching or np.linalg.norm(obs.p_world_ee - grasp) < p.arrive_tol_m:
+                    self._goal = obs.p_world_ee.copy()
+                    self._grip = p.grip_force_N
+                    self._enter("close", t)
+        elif self.phase == "close":
+            grasped = (
+                fn is not None
+                and np.all(np.isfinite(fn))
+                and float(np.min(fn)) >= p.grasped_fraction * p.grip_force_N
+            )
+            if grasped:
+                self._goal = obs.p_world_ee - approach_axis * p.pull_distance_m
+                self._enter("pull", t)
+
+    def _goal_is_grasp(self, grasp: np.ndarray) -> bool:
+        return bool(np.linalg.norm(self._goal - grasp) < 0.02)

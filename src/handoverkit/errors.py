@@ -1,0 +1,57 @@
+"""The one error hierarchy of handoverkit.
+
+Every error the package raises on purpose derives from :class:`HandoverError`,
+so a caller (and the CLI) can catch one type. Each subclass also derives from
+the builtin it refines (``ValueError``, ``FileNotFoundError``...) so code
+that already catches those keeps working.
+
+Messages say what was wrong, what was expected and where, e.g.
+``"RigidObject.mass_kg: expected > 0, got -0.5"``.
+"""
+
+from __future__ import annotations
+
+
+class HandoverError(Exception):
+    """Base of every error raised on purpose by handoverkit."""
+
+
+class ConfigError(HandoverError, ValueError):
+    """A parameter or configuration value is invalid (wrong range, unknown name)."""
+
+
+class PhysicsError(ConfigError):
+    """Physical parameters are inconsistent (negative mass, non-physical inertia)."""
+
+
+class InputError(HandoverError, ValueError):
+    """An input array has the wrong shape, is not finite, or breaks an invariant."""
+
+
+class SensorError(InputError):
+    """A sensor sample is unusable (NaN, missing, out of range)."""
+
+
+class FileFormatError(HandoverError, ValueError):
+    """A file exists but cannot be read as the expected format."""
+
+
+class MissingFileError(HandoverError, FileNotFoundError):
+    """A file the caller named does not exist."""
+
+
+class NotAvailableError(HandoverError):
+    """A feature is not part of this installation or not implemented yet.
+
+    Raised instead of returning a fake result; the message says what is
+    missing and, where there is one, how to get it.
+    """
+
+
+def require_finite(name: str, value: object) -> None:
+    """Raise :class:`InputError` unless ``value`` is a finite number or array."""
+    import numpy as np
+
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name}: expected finite values, got {arr!r}")

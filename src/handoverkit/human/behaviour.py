@@ -1,0 +1,680 @@
+"""What the simulated human does: reach, grasp, share the load, release (issue 3, section 3).
+
+:class:`SimulatedHuman` is a :class:`~handoverkit.party.Party`. It sees only
+its :class:`~handoverkit.party.Observation` (its own hand's pose, twist and
+opening; the normal and tangential force on each finger pad; the robot's hand
+and the object as seen, about 60 Hz with 0.1 s latency; the ``"go"`` cue) and
+knows the :class:`~handoverkit.objects.ObjectSpec` (where to grasp it, what it
+weighs). Its :class:`~handoverkit.party.Command` goes to
+:class:`~handoverkit.human.hand.HumanBody`, the compliant arm and grip.
+
+What it feels as **load** is the sum of the pads' tangential (friction) force
+magnitudes, low-pass filtered (``load_filter_s``): humans sense load as shear
+in the fingertips. Its **share** is that load over the object's weight. The
+pull of a partner it feels through its arm: how far its hand has been drawn
+from where it meant it to be (for a presenting giver, where it presented the
+object), along the direction it faces (toward the partner), times the arm
+stiffness.
+
+Grip-load coupling (seed 000 IV-B Fig. 6; Chan et al. 2012, both parties use
+the same strategy; Chan et al. 2013's linear controller)::
+
+    grip = min(max(g0 + k * load, margin * load / (2 mu)), grip_max)
+
+``g0`` the grip at zero load (positive: the giver's post-unloading *safety*
+grip, Chan et al. 2012), ``k`` the slope (1.5-3), ``load / (2 mu)`` the
+slip limit of a two-pad grasp with friction ``mu``, ``margin`` the safety
+factor over it (:func:`grip_force_law`).
+
+**Receiver** (phases ``wait -> reach -> grasp -> transfer -> retract -> done``):
+waits for ``"go"`` plus its reaction delay; reaches with a minimum-jerk
+profile (seed 000 II-B) toward the object's receiver grasp point *as seen*,
+re-aimed every tick as the object moves; opens while reaching; closes with
+``grasp_force_N`` once within ``close_distance_m``; on contact (both pads
+above ``contact_force_N``, or the opening has stopped shrinking) takes the
+load over ``transfer_duration_s`` (seed 000 II-A: 300-500 ms; the receiver
+sets the timing, Chan et al. 2012) by an upward feed-forward force ramping to
+the object's weight while raising its hand by ``raise_m`` (seed 000 Fig. 7:
+the receiver ends higher); its grip follows the larger of the felt and the
+anticipated load. Once it has felt at least ``full_load_fraction`` of the
+weight for ``full_load_hold_s`` it retracts with the object toward its start.
+A grasp that closes on nothing (opening below 5 mm) reopens and reaches again.
+
+**Giver** (``wait -> reach -> present -> transfer -> release -> retract ->
+done``): starts holding the object (the world starts the hand closed on it)
+with the grip for the object's known weight; on ``"go"`` plus delay presents
+it at ``p_world_handover`` (following the robot's hand sideways by
+``partner_follow``, seed 000 insight 1: the giver leads). It enters the
+transfer once it sees the partner's hand at the object's other grasp point
+(``partner_near_m``) and feels it take load (share below 0.9) or pull, or has
+seen it there for ``near_hold_s``. Its arm **gives way** to a lift, presenting
+or passing: the vertical spring only catches the hand if it sinks below a
+catch height (the highest reached, which in the transfer drops by up to
+``lower_m`` as the share is given away: the giver lowers, seed 000 Fig. 7). In
+the transfer the upward feed-forward follows the felt load down and never back
+up, sideways the hold relaxes toward the hand, and the grip follows the felt
+load down. When its load stays at most ``release_share`` of the weight (plus
+``load_noise_N``), or the partner pulls with ``pull_release_N`` (seed 004
+III-A: the receiver's move back is the cue to let go), for ``safety_grip_s``
+with a positive grip (the post-unloading phase), it opens and retracts. If its
+load comes back for ``abort_hold_s``, or the partner's hand leaves, it holds
+on again (the receiver aborted, seed 004 eq. 18).
+
+Why the giver yields instead of lowering its position target: both hands
+hold one rigid object, so a lower target would pull the object down against
+the partner (an internal force that the fingertips feel as load, which keeps
+the giver from ever feeling unloaded). The relative motion of Fig. 7 comes
+from the receiver's raise and the giver's catch height.
+
+The arm's spring never pushes harder than ``max_spring_force_N``: the target
+sent is clipped to that distance from the hand, so a partner that holds on is
+pulled, not yanked.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from handoverkit.errors import ConfigError
+from handoverkit.human.hand import Q_WORLD_HUMAN_HAND, HumanHandParams
+from handoverkit.motion.minimum_jerk import minimum_jerk
+from handoverkit.objects import ObjectSpec
+from handoverkit.party import Command, Observation, Role, TrackedPose
+from handoverkit.spatial import rotate
+
+__all__ = ["HumanParams", "SimulatedHuman", "grip_force_law"]
+
+_G = 9.81
+
+
+def grip_force_law(
+    load_N: float,
+    *,
+    offset_N: float,
+    gain: float,
+    friction: float,
+    margin: float,
+    max_N: float,
+) -> float:
+    """Grip force for a felt load: ``min(max(g0 + k load, margin load / (2 mu)), max)``.
+
+    Args:
+        load_N: load carried by the fingertips, N (negative counts as 0).
+        offset_N: grip at zero load ``g0``, N.
+        gain: slope ``k`` of grip over load, N/N.
+        friction: friction coefficient ``mu`` the grip assumes (two pads).
+        margin: safety factor over the slip limit ``load / (2 mu)``.
+        max_N: largest grip, N.
+
+    Returns:
+        Grip (per-pad normal) force, N.
+    """
+    load = load_N if load_N > 0.0 else 0.0
+    grip = offset_N + gain * load
+    slip = margin * load / (2.0 * friction)
+    if slip > grip:
+        grip = slip
+    return grip if grip < max_N else max_N
+
+
+def _vec(value: object, n: int, where: str) -> tuple[float, ...]:
+    try:
+        out = tuple(float(v) for v in value)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: expected {n} numbers, got {value!r}") from None
+    if len(out) != n or not all(math.isfinite(v) for v in out):
+        raise ConfigError(f"{where}: expected {n} finite numbers, got {value!r}")
+    return out
+
+
+# Validation table: field -> (low, high, low_inclusive).
+_RANGES: dict[str, tuple[float, float, bool]] = {
+    "reaction_delay_s": (0.0, 5.0, True),
+    "reach_duration_s": (0.05, 10.0, True),
+    "grip_offset_N": (0.0, 100.0, False),
+    "grip_gain": (0.0, 20.0, True),
+    "grip_margin": (1.0, 10.0, True),
+    "friction_estimate": (0.0, 5.0, False),
+    "grasp_force_N": (0.0, 100.0, False),
+    "close_distance_m": (0.0, 0.5, False),
+    "contact_force_N": (0.0, 50.0, False),
+    "transfer_duration_s": (0.0, 10.0, False),
+    "raise_m": (0.0, 0.2, True),
+    "full_load_fraction": (0.0, 1.0, False),
+    "full_load_hold_s": (0.0, 5.0, True),
+    "lower_m": (0.0, 0.2, True),
+    "release_share": (0.0, 1.0, True),
+    "safety_grip_s": (0.0, 5.0, True),
+    "pull_release_N": (0.0, 200.0, False),
+    "partner_near_m": (0.0, 1.0, False),
+    "near_hold_s": (0.0, 5.0, True),
+    "abort_hold_s": (0.0, 5.0, True),
+    "load_noise_N": (0.0, 10.0, True),
+    "partner_follow": (0.0, 1.0, True),
+    "yield_s": (0.0, 10.0, False),
+    "retract_duration_s": (0.05, 10.0, True),
+    "load_filter_s": (0.0, 1.0, True),
+    "load_compensation": (0.0, 1.5, True),
+    "max_spring_force_N": (0.0, 500.0, False),
+}
+
+
+@dataclass(frozen=True)
+class HumanParams:
+    """Every parameter of the simulated human (see the module docstring).
+
+    Defaults are a mid-range person (the ranges that :mod:`.profiles` draws
+    from are in brackets).
+
+    Attributes:
+        hand: the physical hand and arm (stiffness 200-600 N/m lives there).
+        p_world_start: the hand's start position (grasp frame), m.
+        q_world_hand: the hand's orientation throughout ``(w, x, y, z)``.
+        p_world_handover: where a giver presents the object's origin, and a
+            receiver's guess of it before the object is seen, m
+            (height 0.9-1.1 m).
+        stand_distance_m: where the person stands, x from the robot base, m
+            (1.0-1.3 m; recorded, the hand start derives from it).
+        reaction_delay_s: from ``"go"`` to moving, s (0.1-0.3).
+        reach_duration_s: minimum-jerk reach time, s (0.6-1.2).
+        grip_offset_N: grip at zero load ``g0``, N (1-3).
+        grip_gain: grip over load slope ``k``, N/N (1.5-3, seed 000 Fig. 6).
+        grip_margin: safety factor over the slip limit ``load / (2 mu)``.
+        friction_estimate: friction coefficient ``mu`` the person's grip
+            assumes (the registry objects have 0.6-0.8).
+        grasp_force_N: receiver's grip when closing, before load, N.
+        close_distance_m: receiver closes when this close to the grasp point, m.
+        contact_force_N: per-pad normal force that counts as touching, N.
+        transfer_duration_s: receiver's load-taking ramp, s (0.3-0.5).
+        raise_m: receiver raises its hand this much over the transfer, m.
+        full_load_fraction: share of the weight that counts as holding it all.
+        full_load_hold_s: receiver holds the full load this long before retracting, s.
+        lower_m: giver lowers its hand this much as its share goes to zero, m.
+        release_share: giver's share at or below which it may let go.
+        safety_grip_s: giver's post-unloading grip before opening, s (0.1-0.2).
+        pull_release_N: a pull toward the partner this strong also lets the giver go, N.
+        partner_near_m: the giver shares the load only while it sees the
+            partner's hand this close to the object's other grasp point, m.
+        near_hold_s: a giver that has seen the partner's hand there this long
+            starts the transfer even without feeling it take load (a light
+            object's load is lost in the sensing noise), s.
+        abort_hold_s: a giver in transfer whose load has come back (the
+            partner let go) for this long holds on again, s.
+        load_noise_N: felt-load uncertainty added to the thresholds (so a
+            light object's share is not judged from sensor noise), N.
+        partner_follow: giver's sideways following of the robot's hand, 0-1.
+        yield_s: a giver's arm gives way to the partner: at once upward and,
+            in the transfer, with time constant ``2 yield_s`` sideways and
+            ``8 yield_s`` downward, s.
+        retract_duration_s: minimum-jerk retract time, s.
+        load_filter_s: time constant of the felt-load low pass, s.
+        load_compensation: share of the carried load the arm lifts by feed-forward.
+        max_spring_force_N: largest force the arm's spring exerts, N.
+    """
+
+    hand: HumanHandParams = field(default_factory=HumanHandParams)
+    p_world_start: tuple[float, float, float] = (0.95, 0.0, 0.85)  # m
+    q_world_hand: tuple[float, float, float, float] = Q_WORLD_HUMAN_HAND
+    p_world_handover: tuple[float, float, float] = (0.6, 0.0, 1.0)  # m
+    stand_distance_m: float = 1.15  # m
+    reaction_delay_s: float = 0.2  # s
+    reach_duration_s: float = 0.9  # s
+    grip_offset_N: float = 2.0  # N
+    grip_gain: float = 2.0  # N/N
+    grip_margin: float = 1.5  # -
+    friction_estimate: float = 0.7  # -
+    grasp_force_N: float = 3.0  # N
+    close_distance_m: float = 0.02  # m
+    contact_force_N: float = 0.5  # N
+    transfer_duration_s: float = 0.4  # s
+    raise_m: float = 0.03  # m
+    full_load_fraction: float = 0.9  # -
+    full_load_hold_s: float = 0.15  # s
+    lower_m: float = 0.02  # m
+    release_share: float = 0.1  # -
+    safety_grip_s: float = 0.15  # s
+    pull_release_N: float = 5.0  # N
+    partner_near_m: float = 0.06  # m
+    near_hold_s: float = 0.3  # s
+    abort_hold_s: float = 0.2  # s
+    load_noise_N: float = 0.2  # N
+    partner_follow: float = 0.3  # -
+    yield_s: float = 0.05  # s
+    retract_duration_s: float = 0.8  # s
+    load_filter_s: float = 0.02  # s
+    load_compensation: float = 0.9  # -
+    max_spring_force_N: float = 25.0  # N
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.hand, HumanHandParams):
+            raise ConfigError(f"HumanParams.hand: expected HumanHandParams, got {self.hand!r}")
+        for name in ("p_world_start", "p_world_handover"):
+            object.__setattr__(self, name, _vec(getattr(self, name), 3, f"HumanParams.{name}"))
+        q = _vec(self.q_world_hand, 4, "HumanParams.q_world_hand")
+        if abs(math.sqrt(sum(v * v for v in q)) - 1.0) > 1e-6:
+            raise ConfigError(f"HumanParams.q_world_hand: expected a unit quaternion, got {q!r}")
+        object.__setattr__(self, "q_world_hand", q)
+        d = self.stand_distance_m
+        if isinstance(d, bool) or not isinstance(d, int | float) or not 0.3 <= d <= 5.0:
+            raise ConfigError(f"HumanParams.stand_distance_m: expected 0.3..5 m, got {d!r}")
+        for f in fields(self):
+            if f.name not in _RANGES:
+                continue
+            v = getattr(self, f.name)
+            lo, hi, lo_incl = _RANGES[f.name]
+            ok = (
+                not isinstance(v, bool)
+                and isinstance(v, int | float)
+                and math.isfinite(v)
+                and (v >= lo if lo_incl else v > lo)
+                and v <= hi
+            )
+            if not ok:
+                lo_s = "[" if lo_incl else "("
+                raise ConfigError(
+                    f"HumanParams.{f.name}: expected a number in {lo_s}{lo:g}, {hi:g}], got {v!r}"
+                )
+        if self.grasp_force_N > self.hand.max_grip_force_N:
+            raise ConfigError(
+                f"HumanParams.grasp_force_N: expected <= hand.max_grip_force_N "
+                f"({self.hand.max_grip_force_N:g} N), got {self.grasp_force_N!r}"
+            )
+
+
+def _finite(a: np.ndarray) -> bool:
+    """All entries finite (a NaN or inf anywhere makes the sum non-finite); fast."""
+    return math.isfinite(float(np.asarray(a).sum()))
+
+
+def _pose_ok(tp: TrackedPose | None) -> bool:
+    if tp is None:
+        return False
+    p, q = tp.p_world, tp.q_world
+    return _finite(p) and _finite(q)
+
+
+class SimulatedHuman:
+    """The simulated human partner, a :class:`~handoverkit.party.Party`.
+
+    Args:
+        params: behaviour and hand parameters (drawn by :func:`.profiles.sample_human`).
+        role: ``Role.GIVER`` or ``Role.RECEIVER`` (or its name).
+        obj: the object being handed over (the person knows where to hold it
+            and roughly what it weighs).
+        name: for summaries.
+    """
+
+    def __init__(
+        self,
+        params: HumanParams,
+        role: Role | str,
+        *,
+        obj: ObjectSpec,
+        name: str = "simulated-human",
+    ) -> None:
+        if not isinstance(params, HumanParams):
+            raise ConfigError(f"SimulatedHuman.params: expected HumanParams, got {params!r}")
+        if not isinstance(obj, ObjectSpec):
+            raise ConfigError(f"SimulatedHuman.obj: expected an ObjectSpec, got {obj!r}")
+        self.params = params
+        self.role = Role.parse(role)
+        self.obj = obj
+        self.name = name
+        self._weight = _G * obj.mass_kg
+        self._offset = obj.grasp_offset(self.role is Role.GIVER)
+        self._other_offset = obj.grasp_offset(self.role is not Role.GIVER)
+        self._q_hand = np.array(params.q_world_hand)
+        self._stiffness = params.hand.stiffness
+        self._k_t = params.hand.stiffness_N_per_m
+        front = rotate(self._q_hand, np.array([0.0, 0.0, 1.0]))
+        front[2] = 0.0
+        n = float(np.linalg.norm(front))
+        if n < 1e-6:
+            raise ConfigError(
+                "HumanParams.q_world_hand: the hand's approach axis (local z) must not be "
+                f"vertical, got q = {params.q_world_hand!r}"
+            )
+        self._u_front = front / n  # horizontal direction toward the partner
+        self._reset_state(np.array(params.p_world_start), 0.0)
+
+    # -- state ---------------------------------------------------------------
+
+    def _reset_state(self, p_hold: np.ndarray, t: float) -> None:
+        self.phase = "wait"
+        self._t_last = t
+        self._t_go: float | None = None
+        self._t_phase = t
+        self._p_hold = p_hold.copy()  # where the hand is held when not moving
+        self._p_from = p_hold.copy()  # start of the current minimum-jerk move
+        self._p_cmd = p_hold.copy()  # last commanded target
+        self._p_pull_ref = p_hold.copy()  # where a pull is measured from
+        self._p_present = p_hold.copy()  # where a giver presented the object
+        self._move_T = self.params.reach_duration_s
+        self._goal = p_hold.copy()
+        self._load = 0.0
+        self._normal = np.zeros(2)
+        self._width_hist = [float("nan")] * 3  # opening at t-40 ms, t-20 ms, now
+        self._t_width = t
+        self._t_full: float | None = None
+        self._t_safe: float | None = None
+        self._t_back: float | None = None
+        self._t_near: float | None = None
+        self._ff_transfer = 0.0
+        self._pull = 0.0
+        self._share_min = 1.0
+
+    def reset(self, obs: Observation) -> None:
+        """Start a trial: hold the hand where it is (giver: holding the object)."""
+        p = np.asarray(obs.p_world_ee, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            p = np.array(self.params.p_world_start)
+        self._reset_state(p, float(obs.t_s))
+        self._sense(obs, 0.0)
+
+    # -- sensing ---------------------------------------------------------------
+
+    def _sense(self, obs: Observation, dt: float) -> None:
+        ft, fn = obs.finger_tangential_N, obs.finger_normal_N
+        if ft is not None and _finite(ft):
+            raw = float(np.sum(np.maximum(ft, 0.0)))
+            tau = self.params.load_filter_s
+            a = 1.0 if tau <= 0.0 or dt <= 0.0 else dt / (tau + dt)
+            self._load += a * (raw - self._load)
+        if fn is not None and len(fn) >= 2 and _finite(fn):
+            self._normal[0], self._normal[1] = float(fn[0]), float(fn[1])
+        w = obs.gripper_width_m
+        if math.isfinite(w) and obs.t_s - self._t_width >= 0.02:
+            self._width_hist = [self._width_hist[1], self._width_hist[2], float(w)]
+            self._t_width = obs.t_s
+        # Pull felt through the arm: deflection from the intended position toward the
+        # partner, who stands in front (along the hand's approach axis, horizontally).
+        p = obs.p_world_ee
+        self._pull = self._k_t * float((p - self._p_pull_ref) @ self._u_front)
+
+    def _seen_grasp_point(self, obs: Observation) -> np.ndarray | None:
+        if not _pose_ok(obs.object):
+            return None
+        return obs.object.p_world + rotate(obs.object.q_world, self._offset)
+
+    @property
+    def felt_load_N(self) -> float:
+        """The filtered load felt in the fingertips, N."""
+        return self._load
+
+    @property
+    def felt_share(self) -> float:
+        """Felt load over the object's weight."""
+        return self._load / self._weight
+
+    def _grip(self, load: float) -> float:
+        p = self.params
+        return grip_force_law(
+            load,
+            offset_N=p.grip_offset_N,
+            gain=p.grip_gain,
+            friction=p.friction_estimate,
+            margin=p.grip_margin,
+            max_N=p.hand.max_grip_force_N,
+        )
+
+    def _enter(self, phase: str, t: float) -> None:
+        self.phase = phase
+        self._t_phase = t
+
+    def _start_move(self, goal: np.ndarray, duration_s: float, t: float) -> None:
+        self._p_from = self._p_cmd.copy()
+        self._goal = goal.copy()
+        self._move_T = duration_s
+        self._t_phase = t
+
+    # -- the tick ----------------------------------------------------------------
+
+    def step(self, obs: Observation) -> Command:
+        """One tick of behaviour: returns the arm target, feed-forward and grip."""
+        t = float(obs.t_s)
+        dt = t - self._t_last
+        self._t_last = t
+        self._sense(obs, dt)
+        if self._t_go is None and "go" in obs.cues:
+            self._t_go = t
+        if self.role is Role.RECEIVER:
+            p_t, v_t, ff_z, grip = self._receiver(obs, t)
+        else:
+            p_t, v_t, ff_z, grip = self._giver(obs, t, dt)
+        # The arm's spring never pulls or pushes harder than max_spring_force_N.
+        p_now = obs.p_world_ee
+        e = p_t - p_now
+        n = float(np.linalg.norm(e))
+        e_max = self.params.max_spring_force_N / self._k_t
+        if n > e_max:
+            p_t = p_now + e * (e_max / n)
+        self._p_cmd = p_t
+        # A presenting giver judges a pull by how far its hand was drawn from where
+        # it presented the object (its arm yields sideways, its intention does not).
+        presenting = self.role is Role.GIVER and self.phase in ("present", "transfer")
+        self._p_pull_ref = self._p_present if presenting else p_t
+        wrench = np.zeros(6)
+        wrench[2] = ff_z
+        return Command(
+            p_world_target=p_t,
+            q_world_target=self._q_hand,
+            twist_target=np.concatenate((v_t, np.zeros(3))),
+            stiffness=self._stiffness,
+            wrench_ff=wrench,
+            grip_force_N=grip,
+            phase=self.phase,
+            signals={
+                "felt_load_N": self._load,
+                "felt_share": self._load / self._weight,
+                "grip_cmd_N": grip,
+                "pull_N": self._pull,
+            },
+        )
+
+    def _moving(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
+        p, v, _ = minimum_jerk(self._p_from, self._goal, self._move_T, t - self._t_phase)
+        return p, v, (t - self._t_phase) / self._move_T
+
+    def _started(self, t: float) -> bool:
+        return self._t_go is not None and t >= self._t_go + self.params.reaction_delay_s
+
+    # -- receiver ---------------------------------------------------------------
+
+    def _receiver(self, obs: Observation, t: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+        pr = self.params
+        W = self._weight
+        zero = np.zeros(3)
+        seen = self._seen_grasp_point(obs)
+        if self.phase == "wait":
+            if not self._started(t):
+                return self._p_hold, zero, 0.0, 0.0
+            guess = np.array(pr.p_world_handover) + self._offset
+            self._enter("reach", t)
+            self._start_move(seen if seen is not None else guess, pr.reach_duration_s, t)
+        if self.phase == "reach":
+            if seen is not None:
+                self._goal = seen  # online correction: re-aim at the object as seen
+            p_t, v_t, _ = self._moving(t)
+            if float(np.linalg.norm(obs.p_world_ee - self._goal)) < pr.close_distance_m:
+                self._p_hold = self._goal.copy()
+                self._enter("grasp", t)
+            else:
+                return p_t, v_t, 0.0, 0.0
+        if self.phase == "grasp":
+            if seen is not None:
+                self._p_hold = seen  # keep tracking the object until the pads touch
+            w_old, _, w_now = self._width_hist
+            touching = bool(np.all(self._normal >= pr.contact_force_N))
+            stalled = (
+                t - self._t_phase > 0.06
+                and math.isfinite(w_old)
+                and abs(w_old - w_now) < 5e-4
+                and w_now > 0.005
+            )
+            if math.isfinite(w_now) and w_now < 0.005 and t - self._t_phase > 0.05:
+                # Closed on nothing: open and reach again.
+                self._enter("reach", t)
+                self._start_move(seen if seen is not None else self._goal, 0.5, t)
+                return self._p_cmd, zero, 0.0, 0.0
+            if not (touching or stalled):
+                return self._p_hold, zero, 0.0, pr.grasp_force_N
+            self._enter("transfer", t)
+        if self.phase == "transfer":
+            s = _smooth((t - self._t_phase) / pr.transfer_duration_s)
+            load_ant = W * s
+            p_t = self._p_hold + np.array([0.0, 0.0, pr.raise_m * s])
+            grip = max(self._grip(max(self._load, load_ant)), pr.grasp_force_N)
+            full = max(pr.full_load_fraction * W - pr.load_noise_N, 0.5 * W)
+            if self._load >= full and s >= 1.0:
+                self._t_full = t if self._t_full is None else self._t_full
+            else:
+                self._t_full = None
+            if self._t_full is None or t - self._t_full < pr.full_load_hold_s:
+                return p_t, zero, pr.load_compensation * load_ant, grip
+            self._p_cmd = p_t
+            start = np.array(pr.p_world_start)
+            goal = np.array([start[0], start[1], p_t[2]])
+            self._enter("retract", t)
+            self._start_move(goal, pr.retract_duration_s, t)
+        if self.phase in ("retract", "done"):
+            p_t, v_t, tau = self._moving(t)
+            grip = self._grip(max(self._load, W))
+            if tau >= 1.0 and self.phase == "retract":
+                self.phase = "done"
+            return p_t, v_t, pr.load_compensation * W, grip
+        raise AssertionError(f"unknown receiver phase {self.phase!r}")  # pragma: no cover
+
+    # -- giver ------------------------------------------------------------------
+
+    def _giver(
+        self, obs: Observation, t: float, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, float, float]:
+        pr = self.params
+        W = self._weight
+        zero = np.zeros(3)
+        load = self._load
+        share = load / W
+        ff_hold = pr.load_compensation * min(load, W)
+        if self.phase == "wait":
+            # Anticipatory grip: never below the grip for the known weight while holding.
+            grip = self._grip(max(load, W))
+            if not self._started(t):
+                return self._p_hold, zero, pr.load_compensation * W, grip
+            goal = np.array(pr.p_world_handover) + self._offset
+            self._enter("reach", t)
+            self._start_move(goal, pr.reach_duration_s, t)
+        if self.phase == "reach":
+            self._follow_partner(obs)
+            p_t, v_t, tau = self._moving(t)
+            grip = self._grip(max(load, W))
+            if tau < 1.0:
+                return p_t, v_t, pr.load_compensation * W, grip
+            self._p_hold = self._goal.copy()
+            self._p_present = self._goal.copy()
+            self._enter("present", t)
+        if self.phase in ("present", "transfer"):
+            near = self._partner_near(obs)
+            pulled = self._pull >= pr.pull_release_N
+            low = load <= pr.release_share * W + pr.load_noise_N
+            back = load >= 0.95 * W + pr.load_noise_N and not pulled
+            if back and self.phase == "transfer":
+                self._t_back = t if self._t_back is None else self._t_back
+            else:
+                self._t_back = None
+            if near:
+                self._t_near = t if self._t_near is None else self._t_near
+            else:
+                self._t_near = None
+            seen_holding = self._t_near is not None and t - self._t_near >= pr.near_hold_s
+            if self.phase == "present" and near and (share < 0.9 or pulled or seen_holding):
+                self._enter("transfer", t)
+                self._ff_transfer = ff_hold
+            elif self.phase == "transfer" and (
+                not near or (self._t_back is not None and t - self._t_back >= pr.abort_hold_s)
+            ):
+                self._enter("present", t)  # the partner let go or left (abort): keep holding
+                self._t_near = math.inf  # a partner still there must take load again
+            # The arm gives way to a lift, presenting or passing: its vertical spring
+            # is one-sided, engaging only if the hand sinks below a catch height (the
+            # highest height reached so far, lowered by up to lower_m as the share is
+            # given away), and an upward motion is not damped; a fall is still caught.
+            # In the transfer the upward feed-forward follows the felt load down and
+            # never back up, and sideways the hold relaxes toward the hand (time
+            # constant 2 yield_s) so the two arms do not squeeze the object...
+            z = float(obs.p_world_ee[2])
+            if z > self._p_hold[2]:
+                self._p_hold[2] = z
+            ff = ff_hold
+            s_lost = 0.0
+            if self.phase == "transfer":
+                a = min(max(0.5 * dt / pr.yield_s, 0.0), 1.0)
+                self._p_hold[:2] += a * (obs.p_world_ee[:2] - self._p_hold[:2])
+                # ... and the catch height follows the hand down, slowly (4 yield_s),
+                # so the giver never props the object above where the partner holds it.
+                self._p_hold[2] += 0.25 * a * (z - self._p_hold[2])
+                self._ff_transfer = min(self._ff_transfer, ff_hold)
+                ff = self._ff_transfer
+                s_lost = min(max(1.0 - share, 0.0), 1.0)
+            z_catch = self._p_hold[2] - pr.lower_m * s_lost
+            p_t = self._p_hold.copy()
+            v_t = zero
+            if z >= z_catch:
+                p_t[2] = z
+                v_t = np.array([0.0, 0.0, float(obs.twist_world_ee[2])])
+            else:
+                p_t[2] = z_catch
+            if self.phase == "present":
+                grip = self._grip(max(load, W))
+            else:
+                grip = self._grip(load)
+            if self.phase == "transfer" and (low or pulled):
+                self._t_safe = t if self._t_safe is None else self._t_safe
+            else:
+                self._t_safe = None
+            if self._t_safe is None or t - self._t_safe < pr.safety_grip_s:
+                return p_t, v_t, ff, grip
+            self._p_hold = p_t
+            self._enter("release", t)
+        if self.phase == "release":
+            w = obs.gripper_width_m
+            opened = math.isfinite(w) and w >= self.obj.grip_width_m + 0.02
+            if not opened and t - self._t_phase < 0.4:
+                return self._p_hold, zero, 0.0, 0.0
+            self._p_cmd = self._p_hold
+            self._enter("retract", t)
+            self._start_move(np.array(pr.p_world_start), pr.retract_duration_s, t)
+        if self.phase in ("retract", "done"):
+            p_t, v_t, tau = self._moving(t)
+            if tau >= 1.0 and self.phase == "retract":
+                self.phase = "done"
+            return p_t, v_t, 0.0, 0.0
+        raise AssertionError(f"unknown giver phase {self.phase!r}")  # pragma: no cover
+
+    def _partner_near(self, obs: Observation) -> bool:
+        """Whether the partner's hand is seen at the object's other grasp point."""
+        if not _pose_ok(obs.partner):
+            return False
+        # The giver holds the object: its other grasp point follows from its own hand.
+        other = obs.p_world_ee + (self._other_offset - self._offset)
+        return float(np.linalg.norm(obs.partner.p_world - other)) <= self.params.partner_near_m
+
+    def _follow_partner(self, obs: Observation) -> None:
+        """Shift the presenting goal sideways toward the robot's hand as seen (<= 5 cm)."""
+        pr = self.params
+        if pr.partner_follow <= 0.0 or not _pose_ok(obs.partner):
+            return
+        base = pr.p_world_handover[1] + self._offset[1]
+        dy = pr.partner_follow * (float(obs.partner.p_world[1]) - base)
+        self._goal[1] = base + min(max(dy, -0.05), 0.05)
+
+
+def _smooth(x: float) -> float:
+    """Minimum-jerk ramp 0 -> 1 over ``x`` in [0, 1]."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))

@@ -1,0 +1,539 @@
+"""The simulated human hand: a force-driven grip on a compliant arm (issue 3, section 3).
+
+Model (built by :func:`add_human_hand`, run by :class:`HumanBody`):
+
+* **Hand body** ``{prefix}hand`` on a **free joint**. Its frame *is* the grasp
+  frame (site ``{prefix}grasp`` at its origin): local ``+z`` is the approach
+  direction (out of the palm, between the pads), local ``y`` the closing axis,
+  ``x = y cross z``. In the scene the human faces ``-x``, so its hand is
+  :data:`Q_WORLD_HUMAN_HAND`: approach along world ``-x``, pads closing along
+  world ``y``, local ``x`` up.
+* **Palm** ``{prefix}palm``: a box behind the grasp centre, its front face
+  ``palm_clearance_m`` (6 cm) behind it, so an object up to 12 cm across that is
+  centred between the pads meets the pads first and never the palm.
+* **Thumb and finger pads** ``{prefix}pad_thumb`` and ``{prefix}pad_finger``:
+  boxes on two slide joints (``{prefix}thumb_slide`` along local ``-y``,
+  ``{prefix}finger_slide`` along ``+y``). Joint value ``q`` is the distance of a
+  pad's inner face from the grasp centre, so the opening is
+  ``q_thumb + q_finger``. Each pad is driven by a motor actuator (a force, N)
+  through a speed-limited force law like a parallel gripper's: a reference
+  moves at ``closing_speed_mps / 2`` per pad toward closed (or open), a PD
+  tracks it, and the force is clipped to ``[-open_force_N, grip]``; a blocked
+  pad (on the object) therefore presses with exactly the commanded grip. The
+  two pads are independent (a thumb and fingers, not a linked gripper) and do
+  not collide with each other. The fingers joining pads and palm are not
+  modelled as geometry.
+* **Arm**: not a body. :meth:`HumanBody.apply` pushes the hand toward the
+  commanded pose with the arm's spring-damper, by forces only
+  (``data.xfrc_applied``; ``qpos`` is never written during a trial)::
+
+      f   = K_t (p_d - p) + D_t (v_d - v) + f_ff
+      tau = K_r quat_error(q_d, q) + D_r (w_d - w) + tau_ff
+
+  about the grasp point, with ``K``, ``D`` from the :class:`Command`
+  (``damping=None``: critically damped from the hand's mass and its inertia
+  about the CoM, see :meth:`HumanBody.critical_damping`). The hand's own
+  weight is cancelled exactly by MuJoCo gravity compensation (``gravcomp = 1``
+  on the hand and pad bodies); the weight of a held object is not, it is
+  carried by the spring and by the ``wrench_ff`` the behaviour sends.
+
+All geoms collide with everything (object, robot, environment) except each
+other; contacts between the hand and the robot are how the world detects a
+collision.
+
+Default numbers: hand mass 0.45 kg (0.6 % of a 75 kg adult, Winter,
+*Biomechanics and Motor Control of Human Movement*, 4th ed., table 4.1);
+grip up to 40 N (a comfortable pinch/power grip well under the ~100 N
+maximal pinch of adults); aperture up to 0.11 m; arm endpoint stiffness
+200-600 N/m and 5-20 N m/rad (issue 3; the relaxed-to-moderately-co-contracted
+range of Mussa-Ivaldi et al. 1985 and Burdet et al. 2001 measurements of
+human arm endpoint stiffness); skin friction about 1.0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from handoverkit.errors import ConfigError, InputError
+from handoverkit.party import Command
+from handoverkit.spatial import cross3, quat_error
+
+__all__ = [
+    "Q_WORLD_HUMAN_HAND",
+    "HumanBody",
+    "HumanHandParams",
+    "HumanHandles",
+    "add_human_hand",
+]
+
+Q_WORLD_HUMAN_HAND = (math.sqrt(0.5), 0.0, -math.sqrt(0.5), 0.0)
+"""The human hand facing the robot: approach (local z) along world -x, closing
+axis (local y) along world y, local x up (a -90 deg turn about world y)."""
+
+
+def _positive(obj: object, names: tuple[str, ...]) -> None:
+    for name in names:
+        v = getattr(obj, name)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+            raise ConfigError(
+                f"{type(obj).__name__}.{name}: expected a finite number > 0, got {v!r}"
+            )
+
+
+def _sizes(obj: object, name: str) -> tuple[float, float, float]:
+    v = getattr(obj, name)
+    try:
+        arr = tuple(float(x) for x in v)
+    except (TypeError, ValueError):
+        raise ConfigError(
+            f"{type(obj).__name__}.{name}: expected 3 lengths (m), got {v!r}"
+        ) from None
+    if len(arr) != 3 or not all(math.isfinite(x) and x > 0 for x in arr):
+        raise ConfigError(f"{type(obj).__name__}.{name}: expected 3 lengths > 0 m, got {v!r}")
+    return arr  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class HumanHandParams:
+    """Physical parameters of the simulated human hand and arm (module docstring).
+
+    Attributes:
+        mass_kg: hand mass including both pads, kg.
+        palm_size_m: palm box, full sizes along the hand's (x, y, z), m.
+        palm_clearance_m: grasp centre to the palm's front face, m.
+        pad_size_m: pad box, full sizes along (x, y, z), m (y: thickness).
+        pad_mass_kg: mass of each pad, kg.
+        pad_friction: MuJoCo friction ``(sliding, torsional m, rolling m)`` of skin.
+        max_grip_force_N: largest grip (per pad normal force) it applies, N.
+        max_aperture_m: widest opening between the pads, m.
+        closing_speed_mps: rate of change of the opening when closing or opening, m/s.
+        open_force_N: largest force a pad uses to open, N.
+        pad_kp_N_per_m: stiffness of a pad's position loop, N/m.
+        pad_kd_Ns_per_m: damping of a pad's position loop, N s/m.
+        centering_N_per_m: opposition stiffness that keeps the two pads
+            symmetric about the grasp frame, N/m: thumb and finger pinch about
+            the hand, so a held object does not float sideways between two
+            force-limited pads (without it the hand "loses" the object's
+            position by centimetres).
+        stiffness_N_per_m: arm translational stiffness at the hand, N/m (200-600).
+        rot_stiffness_Nm_per_rad: arm rotational stiffness, N m/rad (5-20).
+        damping_ratio: damping ratio of the arm's spring-damper (1: critical).
+    """
+
+    mass_kg: float = 0.45  # kg
+    palm_size_m: tuple[float, float, float] = (0.09, 0.08, 0.025)  # m
+    palm_clearance_m: float = 0.06  # m
+    pad_size_m: tuple[float, float, float] = (0.04, 0.012, 0.03)  # m
+    pad_mass_kg: float = 0.02  # kg
+    pad_friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)  # (-, m, m)
+    max_grip_force_N: float = 40.0  # N
+    max_aperture_m: float = 0.11  # m
+    closing_speed_mps: float = 0.3  # m/s (opening rate)
+    open_force_N: float = 10.0  # N
+    pad_kp_N_per_m: float = 2000.0  # N/m
+    pad_kd_Ns_per_m: float = 12.0  # N s/m
+    centering_N_per_m: float = 1500.0  # N/m
+    stiffness_N_per_m: float = 400.0  # N/m
+    rot_stiffness_Nm_per_rad: float = 12.0  # N m/rad
+    damping_ratio: float = 1.0  # -
+
+    def __post_init__(self) -> None:
+        _positive(
+            self,
+            (
+                "mass_kg",
+                "palm_clearance_m",
+                "pad_mass_kg",
+                "max_grip_force_N",
+                "max_aperture_m",
+                "closing_speed_mps",
+                "open_force_N",
+                "pad_kp_N_per_m",
+                "pad_kd_Ns_per_m",
+                "centering_N_per_m",
+                "stiffness_N_per_m",
+                "rot_stiffness_Nm_per_rad",
+                "damping_ratio",
+            ),
+        )
+        object.__setattr__(self, "palm_size_m", _sizes(self, "palm_size_m"))
+        object.__setattr__(self, "pad_size_m", _sizes(self, "pad_size_m"))
+        if self.mass_kg <= 2.0 * self.pad_mass_kg:
+            raise ConfigError(
+                f"HumanHandParams.mass_kg: expected more than the two pads "
+                f"({2.0 * self.pad_mass_kg:g} kg), got {self.mass_kg!r}"
+            )
+        fr = tuple(self.pad_friction)
+        if len(fr) != 3 or not all(math.isfinite(v) and v >= 0 for v in fr) or fr[0] <= 0:
+            raise ConfigError(
+                f"HumanHandParams.pad_friction: expected (sliding > 0, torsional >= 0, "
+                f"rolling >= 0), got {self.pad_friction!r}"
+            )
+        if not 200.0 <= self.stiffness_N_per_m <= 2000.0:
+            raise ConfigError(
+                "HumanHandParams.stiffness_N_per_m: expected a human arm stiffness in "
+                f"[200, 2000] N/m, got {self.stiffness_N_per_m!r}"
+            )
+        if self.palm_clearance_m < 0.5 * self.pad_size_m[2]:
+            raise ConfigError(
+                "HumanHandParams.palm_clearance_m: expected >= half the pad depth "
+                f"({0.5 * self.pad_size_m[2]:g} m) so pads and palm do not overlap, "
+                f"got {self.palm_clearance_m!r}"
+            )
+        # The pad loop is explicit at 1 ms: kd dt / m must stay well below 2.
+        if self.pad_kd_Ns_per_m * 1e-3 / self.pad_mass_kg > 1.0:
+            raise ConfigError(
+                "HumanHandParams.pad_kd_Ns_per_m: expected kd * 1 ms / pad_mass_kg <= 1 for a "
+                f"stable pad loop, got {self.pad_kd_Ns_per_m * 1e-3 / self.pad_mass_kg:.3g}"
+            )
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        """Diagonal arm stiffness ``(6,)``: N/m then N m/rad."""
+        return np.array([self.stiffness_N_per_m] * 3 + [self.rot_stiffness_Nm_per_rad] * 3)
+
+
+@dataclass(frozen=True)
+class HumanHandles:
+    """Names of what :func:`add_human_hand` created."""
+
+    prefix: str
+    body: str
+    joint: str
+    site_grasp: str
+    palm: str
+    pads: tuple[str, str]  # (thumb, finger) geoms
+    pad_bodies: tuple[str, str]
+    pad_joints: tuple[str, str]
+    actuators: tuple[str, str]
+
+    @property
+    def geoms(self) -> tuple[str, ...]:
+        """Every collision geom of the hand: palm, thumb pad, finger pad."""
+        return (self.palm, *self.pads)
+
+
+def _box_inertia(m: float, size: tuple[float, float, float]) -> list[float]:
+    lx, ly, lz = size
+    return [m * (ly**2 + lz**2) / 12.0, m * (lx**2 + lz**2) / 12.0, m * (lx**2 + ly**2) / 12.0]
+
+
+def add_human_hand(
+    spec: mujoco.MjSpec,
+    *,
+    prefix: str = "human/",
+    pos: object = (1.0, 0.0, 0.9),
+    quat: object = Q_WORLD_HUMAN_HAND,
+    params: HumanHandParams | None = None,
+    rgba: tuple[float, float, float, float] = (0.93, 0.76, 0.65, 1.0),
+) -> HumanHandles:
+    """Add the simulated human hand (module docstring) to ``spec``.
+
+    Args:
+        spec: the model being built.
+        prefix: prefix of every element name.
+        pos: initial position of the grasp frame, ``(3,)``, m.
+        quat: initial orientation ``(w, x, y, z)`` of the grasp frame.
+        params: the hand; defaults to :class:`HumanHandParams` ().
+        rgba: skin colour.
+
+    Returns:
+        The names of the created elements (pads open at ``max_aperture_m``).
+    """
+    hp = params or HumanHandParams()
+    p = np.asarray(pos, dtype=float)
+    q = np.asarray(quat, dtype=float)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ConfigError(f"add_human_hand.pos: expected 3 finite numbers (m), got {pos!r}")
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-6:
+        raise ConfigError(f"add_human_hand.quat: expected a unit quaternion, got {quat!r}")
+    n = {
+        "body": f"{prefix}hand",
+        "joint": f"{prefix}free",
+        "site": f"{prefix}grasp",
+        "palm": f"{prefix}palm",
+    }
+    hand = spec.worldbody.add_body(name=n["body"], pos=p.tolist(), quat=q.tolist(), gravcomp=1.0)
+    hand.add_freejoint(name=n["joint"])
+    m_palm = hp.mass_kg - 2.0 * hp.pad_mass_kg
+    z_palm = -(hp.palm_clearance_m + 0.5 * hp.palm_size_m[2])
+    hand.explicitinertial = True
+    hand.mass = m_palm
+    hand.ipos = [0.0, 0.0, z_palm]
+    # The hand's mass spread over a fist-sized box (palm plus curled fingers).
+    hand.inertia = _box_inertia(m_palm, (hp.palm_size_m[0], hp.palm_size_m[1], 0.05))
+    hand.add_geom(
+        name=n["palm"],
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.5 * v for v in hp.palm_size_m],
+        pos=[0.0, 0.0, z_palm],
+        friction=list(hp.pad_friction),
+        condim=4,
+        mass=0.0,
+        rgba=list(rgba),
+    )
+    hand.add_site(name=n["site"], size=[0.005, 0, 0])
+    half_open = 0.5 * hp.max_aperture_m
+    pads, bodies, joints, acts = [], [], [], []
+    for side, sign in (("thumb", -1.0), ("finger", 1.0)):
+        bname = f"{prefix}{side}"
+        # Built open: the body sits at the open position, where q = ref = half_open.
+        body = hand.add_body(name=bname, pos=[0.0, sign * half_open, 0.0], gravcomp=1.0)
+        jname = f"{prefix}{side}_slide"
+        body.add_joint(
+            name=jname,
+            type=mujoco.mjtJoint.mjJNT_SLIDE,
+            axis=[0.0, sign, 0.0],
+            range=[0.0, half_open],
+            ref=half_open,
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            damping=[0.2, 0.0, 0.0],
+            solref_limit=[0.004, 1.0],  # a hard stop: the pads never pass each other
+            solimp_limit=[0.99, 0.999, 0.001, 0.5, 2.0],
+        )
+        body.explicitinertial = True
+        body.mass = hp.pad_mass_kg
+        body.ipos = [0.0, sign * 0.5 * hp.pad_size_m[1], 0.0]
+        body.inertia = _box_inertia(hp.pad_mass_kg, hp.pad_size_m)
+        gname = f"{prefix}pad_{side}"
+        body.add_geom(
+            name=gname,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[0.5 * v for v in hp.pad_size_m],
+            pos=[0.0, sign * 0.5 * hp.pad_size_m[1], 0.0],
+            friction=list(hp.pad_friction),
+            condim=4,
+            mass=0.0,
+            rgba=list(rgba),
+        )
+        aname = f"{prefix}{side}_motor"
+        act = spec.add_actuator(name=aname, target=jname, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_motor()
+        f_max = max(hp.max_grip_force_N, hp.open_force_N)
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = [-f_max, f_max]
+        pads.append(gname)
+        bodies.append(bname)
+        joints.append(jname)
+        acts.append(aname)
+    spec.add_exclude(bodyname1=bodies[0], bodyname2=bodies[1])
+    return HumanHandles(
+        prefix=prefix,
+        body=n["body"],
+        joint=n["joint"],
+        site_grasp=n["site"],
+        palm=n["palm"],
+        pads=(pads[0], pads[1]),
+        pad_bodies=(bodies[0], bodies[1]),
+        pad_joints=(joints[0], joints[1]),
+        actuators=(acts[0], acts[1]),
+    )
+
+
+class HumanBody:
+    """Runtime of the human hand in a compiled model: arm forces and grip.
+
+    Call :meth:`apply` once per physics step with the human's
+    :class:`~handoverkit.party.Command`; read the hand's state with
+    :meth:`pose`, :meth:`twist` and :meth:`width_m`. :meth:`set_initial_state`
+    places the hand (and optionally closes it around an object) *before* a
+    trial starts; nothing here writes ``qpos`` afterwards.
+
+    Args:
+        model: compiled model containing the hand.
+        data: its data.
+        handles: what :func:`add_human_hand` returned.
+        params: the same parameters the hand was built with.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        handles: HumanHandles,
+        params: HumanHandParams | None = None,
+    ) -> None:
+        self.model = model
+        self.data = data
+        self.handles = handles
+        self.params = params or HumanHandParams()
+        obj = mujoco.mjtObj
+
+        def idx(kind: mujoco.mjtObj, name: str) -> int:
+            i = int(mujoco.mj_name2id(model, kind, name))
+            if i < 0:
+                raise ConfigError(f"HumanBody: no {kind.name[6:].lower()} named {name!r} in model")
+            return i
+
+        self.body_id = idx(obj.mjOBJ_BODY, handles.body)
+        j = idx(obj.mjOBJ_JOINT, handles.joint)
+        self._qadr = int(model.jnt_qposadr[j])
+        self._vadr = int(model.jnt_dofadr[j])
+        pj = [idx(obj.mjOBJ_JOINT, n) for n in handles.pad_joints]
+        self._pad_q = np.array([int(model.jnt_qposadr[i]) for i in pj])
+        self._pad_v = np.array([int(model.jnt_dofadr[i]) for i in pj])
+        self._act = np.array([idx(obj.mjOBJ_ACTUATOR, n) for n in handles.actuators])
+        self.pad_geom_ids = tuple(idx(obj.mjOBJ_GEOM, n) for n in handles.pads)
+        self.geom_ids = tuple(idx(obj.mjOBJ_GEOM, n) for n in handles.geoms)
+        self.mass_kg = float(model.body_subtreemass[self.body_id])
+        # Smallest principal inertia about the hand's CoM: the fastest rotational mode.
+        self._inertia_min = float(np.min(model.body_inertia[self.body_id]))
+        self._half_open = 0.5 * self.params.max_aperture_m
+        self._v_pad = 0.5 * self.params.closing_speed_mps  # per pad, m/s
+        self._dt = float(model.opt.timestep)
+        self._k_cached: np.ndarray | None = None
+        self._d_cached = np.zeros(6)
+        self.reset()
+
+    # -- state -------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget the grip state (pads' reference at their current opening)."""
+        self._closing = False
+        q = self.data.qpos[self._pad_q]
+        self._q_ref = float(np.mean(q))
+        self.last_wrench = np.zeros(6)
+
+    def set_initial_state(
+        self,
+        p_world: object,
+        q_world: object = Q_WORLD_HUMAN_HAND,
+        width_m: float | None = None,
+        closed: bool = False,
+    ) -> None:
+        """Place the hand and set its opening: an initial condition, before the trial.
+
+        For a trial where the human starts holding the object (h2r), place the
+        object with its giver grasp point at ``p_world``, then call this with
+        ``width_m = obj.grip_width_m`` and ``closed=True``: the pads start on
+        the object's surface and press with the first command's grip force.
+
+        Args:
+            p_world: grasp-frame position, ``(3,)``, m.
+            q_world: grasp-frame orientation ``(w, x, y, z)``.
+            width_m: pad opening; ``None`` keeps the current one.
+            closed: start in the closing state (pads pressing from the first tick).
+        """
+        p = np.asarray(p_world, dtype=float)
+        q = np.asarray(q_world, dtype=float)
+        if p.shape != (3,) or q.shape != (4,) or not np.all(np.isfinite(np.r_[p, q])):
+            raise InputError(
+                f"HumanBody.set_initial_state: expected p (3,) and q (4,) finite, got {p!r}, {q!r}"
+            )
+        d = self.data
+        d.qpos[self._qadr : self._qadr + 3] = p
+        d.qpos[self._qadr + 3 : self._qadr + 7] = q / np.linalg.norm(q)
+        d.qvel[self._vadr : self._vadr + 6] = 0.0
+        if width_m is not None:
+            w = float(width_m)
+            if not (math.isfinite(w) and 0.0 <= w <= self.params.max_aperture_m):
+                raise InputError(
+                    f"HumanBody.set_initial_state.width_m: expected 0..{self.params.max_aperture_m}"
+                    f" m, got {width_m!r}"
+                )
+            d.qpos[self._pad_q] = 0.5 * w
+            d.qvel[self._pad_v] = 0.0
+        mujoco.mj_kinematics(self.model, d)
+        self.reset()
+        self._closing = bool(closed)
+        if closed:
+            self._q_ref = self._closed_ref
+
+    @property
+    def _closed_ref(self) -> float:
+        # A pad reference far enough beyond "closed" that the PD saturates at the grip.
+        return -self.params.max_grip_force_N / self.params.pad_kp_N_per_m - 0.005
+
+    def pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Grasp-frame position ``(3,)`` (m) and orientation ``(w, x, y, z)``, world."""
+        d = self.data
+        return d.xpos[self.body_id].copy(), d.xquat[self.body_id].copy()
+
+    def twist(self) -> np.ndarray:
+        """Grasp-frame twist ``[v; omega]`` in the world frame, ``(6,)``."""
+        d = self.data
+        v = d.qvel[self._vadr : self._vadr + 3]
+        w_local = d.qvel[self._vadr + 3 : self._vadr + 6]
+        R = d.xmat[self.body_id].reshape(3, 3)
+        return np.concatenate((v, R @ w_local))
+
+    def width_m(self) -> float:
+        """Opening between the pads' inner faces, m."""
+        return float(np.sum(self.data.qpos[self._pad_q]))
+
+    def critical_damping(self, stiffness: np.ndarray) -> np.ndarray:
+        """Damping ``(6,)`` for ``stiffness`` ``(6,)`` at the arm's damping ratio.
+
+        Translation: ``2 zeta sqrt(K m)`` with the hand's mass. Rotation: the
+        same with the smallest principal inertia about the hand's CoM, the
+        fastest rotational mode (an explicit 1 ms update must not overdamp it).
+        """
+        z = self.params.damping_ratio
+        k = np.asarray(stiffness, dtype=float)
+        inertia = np.array([self.mass_kg] * 3 + [self._inertia_min] * 3)
+        return 2.0 * z * np.sqrt(np.maximum(k, 0.0) * inertia)
+
+    # -- the tick ----------------------------------------------------------
+
+    def apply(self, command: Command) -> None:
+        """Turn one command into the arm's wrench on the hand and the pads' forces.
+
+        Writes ``data.xfrc_applied`` of the hand body and ``data.ctrl`` of the two
+        pad motors (no ``qpos``). ``command.grip_force_N > 0`` closes the hand
+        with that force (clipped to ``max_grip_force_N``), ``0`` opens it.
+        """
+        d, hp = self.data, self.params
+        b = self.body_id
+        p = d.xpos[b]
+        va = self._vadr
+        v = d.qvel[va : va + 3]
+        w = d.xmat[b].reshape(3, 3) @ d.qvel[va + 3 : va + 6]  # local -> world
+        K = command.stiffness
+        D = command.damping
+        if D is None:
+            if self._k_cached is None or not np.array_equal(K, self._k_cached):
+                self._k_cached = np.array(K, dtype=float)
+                self._d_cached = self.critical_damping(K)
+            D = self._d_cached
+        tw_d, ff = command.twist_target, command.wrench_ff
+        e_rot = quat_error(command.q_world_target, d.xquat[b])
+        f = K[:3] * (command.p_world_target - p) + D[:3] * (tw_d[:3] - v) + ff[:3]
+        tau = K[3:] * e_rot + D[3:] * (tw_d[3:] - w) + ff[3:]
+        # The spring acts at the grasp point; xfrc_applied acts at the CoM.
+        d.xfrc_applied[b, :3] = f
+        d.xfrc_applied[b, 3:] = tau + cross3(p - d.xipos[b], f)
+        self.last_wrench[:3] = f
+        self.last_wrench[3:] = tau
+        # Grip: speed-limited reference, PD per pad, clipped to [-open, grip].
+        grip = min(max(float(command.grip_force_N), 0.0), hp.max_grip_force_N)
+        q0, q1 = float(d.qpos[self._pad_q[0]]), float(d.qpos[self._pad_q[1]])
+        step = self._v_pad * self._dt
+        if grip > 0.0:
+            if not self._closing:
+                self._closing = True
+                self._q_ref = min(self._q_ref, q0, q1)
+            self._q_ref = max(self._q_ref - step, self._closed_ref)
+            v_ref = -self._v_pad if self._q_ref > self._closed_ref else 0.0
+        else:
+            if self._closing:
+                self._closing = False
+                self._q_ref = max(self._q_ref, q0, q1)
+            self._q_ref = min(self._q_ref + step, self._half_open)
+            v_ref = self._v_pad if self._q_ref < self._half_open else 0.0
+        # Closing force (positive closes) = -(force along the joint's opening axis).
+        kp, kd, f_open = hp.pad_kp_N_per_m, hp.pad_kd_Ns_per_m, -hp.open_force_N
+        # Opposition: the more open pad closes harder and the other yields, so
+        # the pinch stays centred on the grasp frame.
+        asym = 0.5 * hp.centering_N_per_m * (q0 - q1)
+        for i, qi, c in ((0, q0, asym), (1, q1, -asym)):
+            fc = kp * (qi - self._q_ref) + kd * (float(d.qvel[self._pad_v[i]]) - v_ref)
+            d.ctrl[self._act[i]] = -(min(max(fc, f_open), grip) + c)
+
+    @property
+    def closing(self) -> bool:
+        """Whether the pads are currently commanded closed."""
+        return self._closing

@@ -1,0 +1,186 @@
+"""Per-trial simulated humans drawn from a seeded generator, by named profile.
+
+A **profile** is a sampler ``(rng, role) -> HumanParams``: every random draw
+goes through the trial's :class:`numpy.random.Generator`, so one seed gives one
+partner and different seeds give different partners. :data:`HUMAN_PROFILES`
+maps names to :class:`HumanProfile` entries; :func:`sample_human` draws from
+one. Later profiles (``hesitant``, ``abort``, ``fast-pull``...) register
+themselves with :func:`register_profile`, typically by drawing the nominal
+person and replacing a few fields::
+
+    def _fast_pull(rng, role):
+        p = sample_nominal(rng, role)
+        return dataclasses.replace(p, transfer_duration_s=0.15, retract_duration_s=0.4)
+
+    register_profile("fast-pull", _fast_pull, description="yanks the object away")
+
+Scene geometry (:mod:`handoverkit.scenario`): the robot base at the world
+origin (on a 0.6 m pedestal) facing ``+x``; the person stands 1.0-1.3 m away
+along ``+x`` facing ``-x``; its hand approaches along ``-x`` and closes along
+world ``y``; heights are above the floor (world ``z = 0``).
+
+Nominal ranges (uniform draws; sources in brackets):
+
+================================  ======================  ==============================
+parameter                         range                   source
+================================  ======================  ==============================
+stand distance (x)                1.0-1.3 m               issue 3
+hand start                        0.15-0.25 m in front    relaxed hand at the hip
+                                  of the body, z 0.8-0.9
+handover location x               0.45-0.55 x stand       half the interpersonal
+                                                          distance (Hansen et al. 2017)
+handover height                   0.9-1.1 m               issue 3
+reach duration                    0.6-1.2 s               issue 3, seed 000 II-B
+reaction delay                    0.1-0.3 s               issue 3 (visual reaction)
+arm stiffness                     200-600 N/m             issue 3
+rotational stiffness              K_t x 0.025-0.033 m^2,  issue 3 (5-20 N m/rad)
+                                  clipped to 5-20
+grip gain k / offset g0           1.5-3 / 1-3 N           seed 000 Fig. 6, Chan 2012
+transfer (receiver)               0.3-0.5 s               seed 000 II-A (300-500 ms)
+raise (receiver) / lower (giver)  1-4 cm / 1-3 cm         seed 000 Fig. 7
+post-unloading safety grip        0.1-0.2 s               Chan et al. 2012
+full-load hold (receiver)         0.1-0.2 s               issue 3
+retract duration                  0.6-1.0 s               like the reach
+================================  ======================  ==============================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from handoverkit.errors import ConfigError
+from handoverkit.human.behaviour import HumanParams
+from handoverkit.human.hand import HumanHandParams
+from handoverkit.party import Role
+
+__all__ = [
+    "HUMAN_PROFILES",
+    "HumanProfile",
+    "HumanSampler",
+    "register_profile",
+    "sample_human",
+    "sample_nominal",
+]
+
+HumanSampler = Callable[[np.random.Generator, Role], HumanParams]
+"""Draws one person's parameters for a role from the trial's generator."""
+
+
+@dataclass(frozen=True)
+class HumanProfile:
+    """A named way of drawing simulated humans."""
+
+    name: str
+    sampler: HumanSampler
+    description: str
+
+
+HUMAN_PROFILES: dict[str, HumanProfile] = {}
+"""Registered profiles by name (``handoverkit list`` shows them)."""
+
+
+def register_profile(
+    name: str, sampler: HumanSampler, *, description: str, replace: bool = False
+) -> HumanProfile:
+    """Add a profile to :data:`HUMAN_PROFILES`.
+
+    Args:
+        name: the name configs select it by (``--human-profile NAME``).
+        sampler: ``(rng, role) -> HumanParams``; all randomness from ``rng``.
+        description: one line for listings.
+        replace: allow replacing an existing profile of that name.
+
+    Raises:
+        ConfigError: empty name, a name already taken (without ``replace``),
+            or a sampler that is not callable.
+    """
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"register_profile: expected a non-empty name, got {name!r}")
+    if not callable(sampler):
+        raise ConfigError(f"register_profile({name!r}): sampler must be callable, got {sampler!r}")
+    if name in HUMAN_PROFILES and not replace:
+        raise ConfigError(
+            f"register_profile: a profile named {name!r} exists; pass replace=True to replace it"
+        )
+    profile = HumanProfile(name=name, sampler=sampler, description=description)
+    HUMAN_PROFILES[name] = profile
+    return profile
+
+
+def sample_human(profile: str, rng: np.random.Generator, role: Role | str) -> HumanParams:
+    """Draw the parameters of one simulated human.
+
+    Args:
+        profile: a name in :data:`HUMAN_PROFILES` (e.g. ``"nominal"``).
+        rng: the trial's generator (``np.random.default_rng(seed)``).
+        role: the human's role, ``Role`` or ``"giver"`` / ``"receiver"``.
+
+    Raises:
+        ConfigError: unknown profile (the message lists the valid ones), bad
+            role, or a generator that is not a ``numpy.random.Generator``.
+    """
+    try:
+        entry = HUMAN_PROFILES[profile]
+    except (KeyError, TypeError):
+        raise ConfigError(
+            f"human profile: unknown {profile!r}; valid profiles are {sorted(HUMAN_PROFILES)}"
+        ) from None
+    if not isinstance(rng, np.random.Generator):
+        raise ConfigError(
+            f"sample_human.rng: expected a numpy.random.Generator "
+            f"(np.random.default_rng(seed)), got {type(rng).__name__}"
+        )
+    params = entry.sampler(rng, Role.parse(role))
+    if not isinstance(params, HumanParams):
+        raise ConfigError(
+            f"human profile {profile!r}: sampler returned {type(params).__name__}, "
+            "expected HumanParams"
+        )
+    return params
+
+
+def sample_nominal(rng: np.random.Generator, role: Role) -> HumanParams:
+    """The ``nominal`` person: every parameter uniform in the module table's range.
+
+    The draws happen in a fixed order independent of ``role``, so the same
+    seed gives the same person as giver and as receiver; the role only
+    selects which of the drawn parameters matter.
+    """
+    u = rng.uniform
+    stand = u(1.0, 1.3)
+    start = (stand - u(0.15, 0.25), u(-0.05, 0.05), u(0.80, 0.90))
+    handover = (stand * u(0.45, 0.55), u(-0.05, 0.05), u(0.90, 1.10))
+    k_t = u(200.0, 600.0)
+    k_r = float(np.clip(k_t * u(0.025, 0.033), 5.0, 20.0))
+    hand = HumanHandParams(
+        stiffness_N_per_m=k_t,
+        rot_stiffness_Nm_per_rad=k_r,
+        damping_ratio=u(0.8, 1.0),
+        closing_speed_mps=u(0.2, 0.4),
+    )
+    return HumanParams(
+        hand=hand,
+        p_world_start=start,
+        p_world_handover=handover,
+        stand_distance_m=stand,
+        reaction_delay_s=u(0.1, 0.3),
+        reach_duration_s=u(0.6, 1.2),
+        grip_offset_N=u(1.0, 3.0),
+        grip_gain=u(1.5, 3.0),
+        transfer_duration_s=u(0.3, 0.5),
+        raise_m=u(0.01, 0.04),
+        lower_m=u(0.01, 0.03),
+        safety_grip_s=u(0.1, 0.2),
+        full_load_hold_s=u(0.1, 0.2),
+        retract_duration_s=u(0.6, 1.0),
+    )
+
+
+register_profile(
+    "nominal",
+    sample_nominal,
+    description="a cooperative adult: every parameter uniform in its literature range",
+)

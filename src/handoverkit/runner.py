@@ -1,0 +1,213 @@
+"""Run one trial from a config: the library call behind ``handoverkit run``.
+
+:func:`run` builds a :class:`~handoverkit.scenario.ScenarioConfig` (defaults,
+then a TOML file, then flags), runs the scenario, scores it with
+:func:`handoverkit.metrics.compute_metrics` and writes the outputs:
+
+* ``metrics.json``: the metrics object (atomic write);
+* ``trial.mcap``: every signal of every tick with ROS 2 schemas (Foxglove);
+* ``timeline.png``: load share, internal force, speeds and grip over time;
+* ``trial.mp4`` with ``video=True`` where an OpenGL context is available.
+
+Random streams: the trial seed is split with ``numpy.random.SeedSequence``
+into independent streams for the human's parameters and the sensors, so
+changing a sensor's noise does not change the partner.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from handoverkit.config import load_toml, replace_from_dict
+from handoverkit.errors import ConfigError, MissingFileError
+from handoverkit.scenario import SCENARIOS, ScenarioConfig
+from handoverkit.trial import Trial
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How to run: scenario name, config sources and outputs."""
+
+    scenario: str = "r2h"
+    config_path: Path | None = None
+    overrides: dict[str, Any] = field(default_factory=dict)
+    out_dir: Path | None = None
+    video: bool = False
+    progress: bool = True
+
+
+@dataclass
+class RunResult:
+    """A finished run: its config, trial, metrics and the files written."""
+
+    config: ScenarioConfig
+    trial: Trial | None
+    metrics: dict[str, Any]
+    files: dict[str, Path] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+
+def build_config(options: RunOptions) -> ScenarioConfig:
+    """Defaults, then the TOML file, then the flags (later wins)."""
+    config = ScenarioConfig(scenario=options.scenario) if options.scenario in SCENARIOS else None
+    if config is None:
+        raise ConfigError(
+            f"scenario: unknown {options.scenario!r}; valid scenarios are {sorted(SCENARIOS)}"
+        )
+    if options.config_path is not None:
+        table = load_toml(options.config_path)
+        table.pop("scenario", None)  # the command line names the scenario
+        config = replace_from_dict(config, table, where=str(options.config_path))
+    if options.overrides:
+        config = replace_from_dict(config, options.overrides, where="command line")
+    return config
+
+
+def registries() -> dict[str, dict[str, str]]:
+    """Every registered scenario, controller, object and human profile, with a line each."""
+    from handoverkit.controllers import CONTROLLERS
+    from handoverkit.human.profiles import HUMAN_PROFILES
+    from handoverkit.objects import OBJECTS
+
+    def first_line(obj: Any) -> str:
+        doc = getattr(obj, "description", None) or getattr(obj, "__doc__", None) or ""
+        return str(doc).strip().splitlines()[0] if str(doc).strip() else ""
+
+    return {
+        "scenarios": dict(SCENARIOS),
+        "controllers": {name: first_line(c) for name, c in CONTROLLERS.items()},
+        "objects": {name: first_line(o) for name, o in OBJECTS.items()},
+        "profiles": {name: first_line(p) for name, p in HUMAN_PROFILES.items()},
+    }
+
+
+def _prepare_out(out_dir: Path | None) -> Path | None:
+    if out_dir is None:
+        return None
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise MissingFileError(f"--out {str(out_dir)!r} exists and is not a folder")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return out_dir
+
+
+def write_json_atomic(obj: Any, path: Path) -> Path:
+    """Write ``obj`` as JSON so that an interrupted run leaves the old file or none."""
+    from handoverkit.recording import atomic_write
+
+    text = json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n"
+    with atomic_write(path) as fh:
+        fh.write(text.encode())
+    return path
+
+
+def run(options: RunOptions) -> RunResult:
+    """Run one trial as described by ``options``; see the module docstring."""
+    config = build_config(options)
+    out_dir = _prepare_out(options.out_dir)
+    if config.scenario == "synthetic":
+        from handoverkit.synthetic import run_synthetic_demo
+
+        result = run_synthetic_demo(config, out_dir)
+    else:
+        result = _run_world(config, out_dir, options)
+    if out_dir is not None:
+        result.files["metrics"] = write_json_atomic(result.metrics, out_dir / "metrics.json")
+    return result
+
+
+def _run_world(config: ScenarioConfig, out_dir: Path | None, options: RunOptions) -> RunResult:
+    from handoverkit.controllers import ControllerContext, make_controller
+    from handoverkit.human.behaviour import SimulatedHuman
+    from handoverkit.human.profiles import sample_human
+    from handoverkit.metrics import compute_metrics
+    from handoverkit.objects import get_object, objects_from_tables
+    from handoverkit.party import Role
+    from handoverkit.sim.scene import build_scene
+    from handoverkit.sim.world import World
+
+    extra = objects_from_tables(config.objects) if config.objects else None
+    obj = get_object(config.object, extra)
+    seq_human, seq_sensors = np.random.SeedSequence(config.seed).spawn(2)
+    robot_role = Role.GIVER if config.scenario == "r2h" else Role.RECEIVER
+    human_role = robot_role.other
+    human_params = sample_human(config.human_profile, np.random.default_rng(seq_human), human_role)
+    if config.human:
+        human_params = replace_from_dict(human_params, config.human, where="human")
+    scene = build_scene(config, obj, human_params)
+    context = ControllerContext(
+        role=robot_role,
+        object=obj,
+        hand=scene.hand_params,
+        dt_s=float(scene.model.opt.timestep),
+        start_pos=np.asarray(config.robot.start_pos, dtype=float),
+        start_quat=np.asarray(config.robot.start_quat, dtype=float),
+        retract_pos=np.asarray(config.robot.retract_pos, dtype=float),
+        t_go_s=config.t_go_s,
+    )
+    robot = make_controller(config.controller, context, config.controller_params)
+    human = SimulatedHuman(human_params, human_role, obj=obj)
+    meta = {
+        "seed": config.seed,
+        "scenario": config.scenario,
+        "controller": config.controller,
+        "object": config.object,
+        "human_profile": config.human_profile,
+        "object_inertia_com": np.asarray(obj.inertia_com).tolist(),
+        "config": _config_meta(config),
+    }
+    world = World(scene, robot, human, np.random.default_rng(seq_sensors), meta)
+    res = world.run(progress=options.progress)
+    metrics = compute_metrics(res.trial)
+    result = RunResult(config=config, trial=res.trial, metrics=metrics, notes=list(res.notes))
+    if out_dir is not None:
+        from handoverkit.plots import plot_timeline
+        from handoverkit.recording import write_trial
+
+        result.files["mcap"] = write_trial(res.trial, out_dir / "trial.mcap")
+        result.files["timeline"] = plot_timeline(res.trial, out_dir / "timeline.png", metrics)
+        if options.video:
+            from handoverkit.sim.render import render_video
+
+            path, note = render_video(scene, res.frames, out_dir / "trial.mp4")
+            if path is not None:
+                result.files["video"] = path
+            if note:
+                result.notes.append(note)
+        for name, path in result.files.items():
+            result.notes.append(f"wrote {name}: {path}")
+    return result
+
+
+def _config_meta(config: ScenarioConfig) -> str:
+    from handoverkit.config import to_dict
+
+    return json.dumps(to_dict(config), default=str)
+
+
+def summary_table(result: RunResult) -> Any:
+    """A rich table of the run's metrics."""
+    from rich.table import Table
+
+    m = result.metrics
+    title = f"handoverkit run {m.get('scenario', result.config.scenario)}"
+    table = Table(title=title, show_header=True, header_style="bold")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for key, value in m.items():
+        if isinstance(value, float):
+            text = f"{value:.4g}"
+        elif value is None:
+            text = "-"
+        else:
+            text = str(value)
+        table.add_row(key, text)
+    return table
+
+
+__all__ = ["RunOptions", "RunResult", "build_config", "registries", "run", "summary_table"]

@@ -1,0 +1,79 @@
+"""The handoverkit command: help that teaches, one-line errors, exit code 2."""
+
+import json
+import re
+import subprocess
+import sys
+
+import pytest
+
+from handoverkit import __version__
+from handoverkit.cli import main
+
+
+def test_help_lists_subcommands(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for sub in ("run", "bench", "learn", "list"):
+        assert re.search(rf"\b{sub}\b", out)
+
+
+@pytest.mark.parametrize("sub", ["run", "bench", "learn", "list"])
+def test_each_subcommand_has_help(sub, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([sub, "--help"])
+    assert exc.value.code == 0
+    assert len(capsys.readouterr().out) > 200  # a description, not just usage
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert __version__ in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("sub", ["bench", "learn"])
+def test_not_yet_available_is_exit_2_without_a_result(sub, capsys):
+    assert main([sub]) == 2
+    captured = capsys.readouterr()
+    assert "not implemented yet" in captured.err
+    assert captured.out == ""
+    assert "Traceback" not in captured.err
+
+
+def test_errors_are_one_line_and_exit_2(tmp_path, capsys):
+    assert main(["run", "nowhere"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "valid scenarios" in err
+    assert main(["run", "r2h", "--config", str(tmp_path / "missing.toml")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[robot]\nhand = 'octopus'\n")
+    assert main(["run", "r2h", "--config", str(bad)]) == 2
+    assert "hand" in capsys.readouterr().err
+    assert main(["run", "r2h", "--object", "anvil"]) == 2
+    assert "bottle" in capsys.readouterr().err  # lists the valid objects
+
+
+def test_list_shows_every_registry(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for word in ("scenarios", "controllers", "objects", "profiles", "r2h", "threshold", "bottle"):
+        assert word in out
+
+
+def test_synthetic_run_json_and_outputs(tmp_path):
+    out = tmp_path / "syn"
+    proc = subprocess.run(
+        [sys.executable, "-m", "handoverkit.cli", "run", "synthetic", "--json", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads(proc.stdout)
+    assert json.loads((out / "metrics.json").read_text()) == metrics
+    assert any(p.suffix == ".png" for p in out.iterdir())

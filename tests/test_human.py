@@ -1,0 +1,693 @@
+"""The simulated human: a force-driven compliant hand, its grip, behaviour and profiles."""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from handoverkit.errors import ConfigError
+from handoverkit.human import (
+    HUMAN_PROFILES,
+    Q_WORLD_HUMAN_HAND,
+    HumanBody,
+    HumanHandParams,
+    HumanParams,
+    SimulatedHuman,
+    add_human_hand,
+    grip_force_law,
+    register_profile,
+    sample_human,
+    sample_nominal,
+)
+from handoverkit.motion.minimum_jerk import minimum_jerk
+from handoverkit.objects import add_object, get_object
+from handoverkit.party import Command, Observation, Party, Role, TrackedPose
+from handoverkit.sim.contacts import ContactMonitor, PartyGeoms
+
+Q_H = np.array(Q_WORLD_HUMAN_HAND)
+Q_ROBOT_LIKE = np.array([math.sqrt(0.5), 0.0, math.sqrt(0.5), 0.0])  # approach +x
+
+
+def _spec() -> mujoco.MjSpec:
+    spec = mujoco.MjSpec()
+    spec.option.timestep = 0.001
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1])
+    return spec
+
+
+def _hand_world(params: HumanHandParams, pos=(1.0, 0.0, 1.0)) -> tuple:
+    spec = _spec()
+    h = add_human_hand(spec, pos=pos, params=params)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    body = HumanBody(model, data, h, params)
+    mujoco.mj_forward(model, data)
+    return model, data, body
+
+
+def _hold(p: np.ndarray, hp: HumanHandParams, **kw: object) -> Command:
+    return Command(
+        p_world_target=np.asarray(p, float), q_world_target=Q_H, stiffness=hp.stiffness, **kw
+    )
+
+
+# --------------------------------------------------------------------------- the hand
+
+
+def test_hand_geometry_names_and_frame() -> None:
+    hp = HumanHandParams()
+    model, data, body = _hand_world(hp)
+    for name in ("human/pad_thumb", "human/pad_finger", "human/palm"):
+        assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name) >= 0
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "human/grasp")
+    np.testing.assert_allclose(data.site_xpos[sid], [1.0, 0.0, 1.0])
+    R = data.site_xmat[sid].reshape(3, 3)
+    np.testing.assert_allclose(R[:, 2], [-1.0, 0.0, 0.0], atol=1e-12)  # approach -x
+    np.testing.assert_allclose(np.abs(R[:, 1]), [0.0, 1.0, 0.0], atol=1e-12)  # closes along y
+    # Built open; the pads sit symmetric about the grasp centre along world y.
+    assert body.width_m() == pytest.approx(hp.max_aperture_m)
+    y = [data.geom_xpos[g][1] for g in body.pad_geom_ids]
+    assert y[0] == pytest.approx(-y[1]) and abs(y[0]) > 0.5 * hp.max_aperture_m
+    # The palm's front face is palm_clearance_m behind the grasp centre.
+    palm = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "human/palm")
+    front_x = data.geom_xpos[palm][0] - model.geom_size[palm][2]
+    assert front_x == pytest.approx(1.0 + hp.palm_clearance_m)
+    assert body.mass_kg == pytest.approx(hp.mass_kg)
+
+
+def test_hand_reaches_target_by_force_with_physical_timing() -> None:
+    hp = HumanHandParams(stiffness_N_per_m=400.0)
+    model, data, body = _hand_world(hp)
+    p0, _ = body.pose()
+    target = p0 + np.array([-0.3, 0.0, 0.0])
+    cmd = _hold(target, hp)
+    traj = []
+    for _ in range(1200):
+        qpos = data.qpos.copy()
+        body.apply(cmd)
+        np.testing.assert_array_equal(data.qpos, qpos)  # apply() never writes qpos
+        mujoco.mj_step(model, data)
+        traj.append(body.pose()[0].copy())
+    traj = np.array(traj)
+    err = np.linalg.norm(traj - target, axis=1)
+    # A 0.45 kg hand on a critically damped 400 N/m spring: time constant ~ 34 ms,
+    # within 1 cm after ~0.25 s, not in one step; and it arrives.
+    t_1cm = np.argmax(err < 0.01) * 1e-3
+    assert 0.15 < t_1cm < 0.4
+    assert err[-1] < 1e-4
+    # Moved by a force: the acceleration never exceeds the spring's K d / m at the
+    # start (a teleport would be an unbounded one), and no overshoot (critical damping).
+    v = np.diff(traj[:, 0]) / 1e-3
+    a_max = hp.stiffness_N_per_m * 0.3 / hp.mass_kg
+    assert np.max(np.abs(np.diff(v))) / 1e-3 < 1.05 * a_max
+    assert np.all(traj[:, 0] >= target[0] - 1e-4)
+    # Critically damped step: peak speed d * omega_n / e.
+    omega = math.sqrt(hp.stiffness_N_per_m / hp.mass_kg)
+    assert np.max(np.abs(v)) == pytest.approx(0.3 * omega / math.e, rel=0.03)
+
+
+def test_hand_gravity_compensation_no_sag() -> None:
+    hp = HumanHandParams(stiffness_N_per_m=200.0)
+    model, data, body = _hand_world(hp)
+    p0, q0 = body.pose()
+    for _ in range(1000):
+        body.apply(_hold(p0, hp))
+        mujoco.mj_step(model, data)
+    p, q = body.pose()
+    # Without compensation it would sag m g / K = 0.45 * 9.81 / 200 = 22 mm.
+    assert np.linalg.norm(p - p0) < 1e-5
+    np.testing.assert_allclose(q, q0, atol=1e-8)
+
+
+@pytest.mark.parametrize("stiffness", [200.0, 600.0])
+def test_compliant_hand_deflects_by_force_over_stiffness(stiffness: float) -> None:
+    hp = HumanHandParams(stiffness_N_per_m=stiffness)
+    model, data, body = _hand_world(hp)
+    p0, _ = body.pose()
+    f_ext = np.array([3.0, -5.0, 4.0])
+    qfrc = np.zeros(model.nv)
+    for _ in range(1500):
+        body.apply(_hold(p0, hp))
+        qfrc[:] = 0.0
+        mujoco.mj_applyFT(model, data, f_ext, np.zeros(3), body.pose()[0], body.body_id, qfrc)
+        data.qfrc_applied[:] = qfrc
+        mujoco.mj_step(model, data)
+    deflection = body.pose()[0] - p0
+    np.testing.assert_allclose(deflection, f_ext / stiffness, rtol=0.1)
+
+
+def test_compliant_hand_rotates_by_torque_over_rotational_stiffness() -> None:
+    hp = HumanHandParams(rot_stiffness_Nm_per_rad=10.0)
+    model, data, body = _hand_world(hp)
+    p0, q0 = body.pose()
+    tau = np.array([0.0, 0.0, 0.5])  # about world z, at the grasp point
+    qfrc = np.zeros(model.nv)
+    for _ in range(1500):
+        body.apply(_hold(p0, hp))
+        qfrc[:] = 0.0
+        mujoco.mj_applyFT(model, data, np.zeros(3), tau, body.pose()[0], body.body_id, qfrc)
+        data.qfrc_applied[:] = qfrc
+        mujoco.mj_step(model, data)
+    from handoverkit.spatial import quat_error
+
+    rot = quat_error(body.pose()[1], q0)
+    np.testing.assert_allclose(rot, tau / 10.0, rtol=0.1, atol=1e-4)
+
+
+def test_pads_close_at_finite_speed_and_press_with_commanded_force() -> None:
+    hp = HumanHandParams(closing_speed_mps=0.3)
+    model, data, body = _hand_world(hp)
+    p0, _ = body.pose()
+    widths = []
+    for _ in range(600):
+        body.apply(_hold(p0, hp, grip_force_N=10.0))
+        mujoco.mj_step(model, data)
+        widths.append(body.width_m())
+    widths = np.array(widths)
+    t_closed = np.argmax(widths < 0.002) * 1e-3
+    assert t_closed == pytest.approx(hp.max_aperture_m / 0.3, rel=0.2)  # ~0.37 s
+    # Opening again takes time too.
+    for _ in range(100):
+        body.apply(_hold(p0, hp, grip_force_N=0.0))
+        mujoco.mj_step(model, data)
+    assert 0.02 < body.width_m() < 0.04  # 0.1 s at 0.3 m/s
+
+
+def _lift_world(obj_name: str = "bottle") -> tuple:
+    obj = get_object(obj_name)
+    p_obj = np.array([0.9, 0.0, 0.5 * obj.size_m[1] + 0.0005])
+    p_hand = p_obj + np.array(obj.grasp_offset_receiver)
+    spec = _spec()
+    hp = HumanHandParams()
+    h = add_human_hand(spec, pos=p_hand, params=hp)
+    oh = add_object(spec, obj, pos=p_obj)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    body = HumanBody(model, data, h, hp)
+    monitor = ContactMonitor(
+        model, oh.body_id(model), [PartyGeoms("human", frozenset(body.geom_ids), body.pad_geom_ids)]
+    )
+    mujoco.mj_forward(model, data)
+    return obj, model, data, body, oh.body_id(model), monitor, p_hand, hp
+
+
+def test_hand_closes_on_free_bottle_lifts_and_holds_without_slip() -> None:
+    obj, model, data, body, ob, monitor, p_hand, hp = _lift_world("bottle")
+    law = dict(offset_N=2.0, gain=2.0, friction=0.7, margin=1.5, max_N=hp.max_grip_force_N)
+    load_f = 0.0
+    rel, normals, grips = [], [], []
+    lift = np.array([0.0, 0.0, 0.15])
+    for i in range(2300):
+        t = i * 1e-3
+        cs = monitor.update(data)
+        load_f += 0.05 * (float(np.sum(cs.pad_tangential_N["human"])) - load_f)
+        grip = grip_force_law(load_f, **law)
+        p_t, v_t, _ = minimum_jerk(p_hand, p_hand + lift, 0.6, t - 0.5)
+        ff = np.zeros(6)
+        ff[2] = min(load_f, obj.weight_N)
+        cmd = Command(
+            p_world_target=p_t,
+            q_world_target=Q_H,
+            twist_target=np.r_[v_t, 0.0, 0.0, 0.0],
+            stiffness=hp.stiffness,
+            wrench_ff=ff,
+            grip_force_N=grip,
+        )
+        body.apply(cmd)
+        mujoco.mj_step(model, data)
+        p, _ = body.pose()
+        R = data.xmat[body.body_id].reshape(3, 3)
+        rel.append(R.T @ (data.xpos[ob] - p))
+        normals.append(cs.pad_normal_N["human"].copy())
+        grips.append(grip)
+    rel = np.array(rel)
+    # Lifted off the floor by the hand: 15 cm up, resting on nothing else.
+    assert data.xpos[ob][2] > 0.11 + 0.14
+    assert not monitor.update(data).object_on_environment
+    # Held for the last 1 s (after the lift) with slip < 2 mm in the hand frame.
+    hold = rel[1300:]
+    assert np.max(np.linalg.norm(hold - hold[0], axis=1)) < 2e-3
+    # Force control: each pad presses with the commanded grip, which obeys the law.
+    np.testing.assert_allclose(normals[-1], grips[-1], rtol=0.05)
+    assert grips[-1] == pytest.approx(2.0 + 2.0 * obj.weight_N, rel=0.05)
+
+
+def test_hand_params_validation() -> None:
+    with pytest.raises(ConfigError, match="stiffness_N_per_m"):
+        HumanHandParams(stiffness_N_per_m=50.0)
+    with pytest.raises(ConfigError, match="mass_kg"):
+        HumanHandParams(mass_kg=0.03)
+    with pytest.raises(ConfigError, match="palm_size_m"):
+        HumanHandParams(palm_size_m=(0.1, 0.1))
+    with pytest.raises(ConfigError, match="pad_kd_Ns_per_m"):
+        HumanHandParams(pad_kd_Ns_per_m=100.0)
+    with pytest.raises(ConfigError, match="max_grip_force_N"):
+        HumanHandParams(max_grip_force_N=-1.0)
+
+
+# --------------------------------------------------------------------------- grip law
+
+
+def test_grip_force_law_linear_with_friction_floor_and_cap() -> None:
+    kw = dict(offset_N=2.0, gain=2.0, friction=0.7, margin=1.5, max_N=40.0)
+    loads = np.linspace(0.0, 10.0, 11)
+    grips = np.array([grip_force_law(x, **kw) for x in loads])
+    np.testing.assert_allclose(np.diff(grips), 2.0 * np.diff(loads))  # slope k
+    assert grip_force_law(0.0, **kw) == 2.0 == grip_force_law(-3.0, **kw)
+    # A shallow slope is lifted to the slip limit times the margin.
+    low = dict(kw, gain=0.1)
+    assert grip_force_law(10.0, **low) == pytest.approx(1.5 * 10.0 / (2 * 0.7))
+    assert grip_force_law(100.0, **kw) == 40.0
+
+
+# --------------------------------------------------------------------------- behaviour
+
+
+def _obs(
+    t: float,
+    p: np.ndarray,
+    *,
+    tangential: float = 0.0,
+    normal: float = 0.0,
+    width: float = 0.11,
+    partner: np.ndarray | None = None,
+    obj: np.ndarray | None = None,
+    cues: tuple[str, ...] = (),
+    v: np.ndarray | None = None,
+) -> Observation:
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    return Observation(
+        t_s=t,
+        p_world_ee=np.asarray(p, float),
+        q_world_ee=Q_H.copy(),
+        twist_world_ee=np.zeros(6) if v is None else np.r_[v, 0.0, 0.0, 0.0],
+        gripper_width_m=width,
+        finger_normal_N=np.array([normal, normal]),
+        finger_tangential_N=np.array([0.5 * tangential, 0.5 * tangential]),
+        partner=None if partner is None else TrackedPose(t - 0.1, np.asarray(partner, float), q),
+        object=None if obj is None else TrackedPose(t - 0.1, np.asarray(obj, float), q),
+        cues=cues,
+    )
+
+
+def test_simulated_human_is_a_party() -> None:
+    h = SimulatedHuman(HumanParams(), "receiver", obj=get_object("bottle"))
+    assert isinstance(h, Party) and h.role is Role.RECEIVER
+
+
+def test_receiver_goes_wait_reach_grasp_transfer_retract() -> None:
+    obj = get_object("bottle")
+    pr = HumanParams(reaction_delay_s=0.2, reach_duration_s=0.8, load_filter_s=0.0)
+    h = SimulatedHuman(pr, Role.RECEIVER, obj=obj)
+    start = np.array(pr.p_world_start)
+    p_obj = np.array([0.6, 0.0, 1.0])
+    goal = p_obj + obj.grasp_offset(False)
+    h.reset(_obs(0.0, start))
+    dt = 1e-3
+    t = 0.0
+    # Before the "go" it waits, hand open, at its start.
+    for _ in range(100):
+        t += dt
+        c = h.step(_obs(t, start, obj=p_obj))
+        assert c.phase == "wait" and c.grip_force_N == 0.0
+        np.testing.assert_allclose(c.p_world_target, start)
+    c = h.step(_obs(t + dt, start, obj=p_obj, cues=("go",)))
+    t += dt
+    t_go = t
+    # Still waiting through its reaction delay, then reaching along a minimum-jerk path.
+    targets = []
+    p_hand = start.copy()
+    while t < t_go + 0.2 + 0.8:
+        t += dt
+        c = h.step(_obs(t, p_hand, obj=p_obj))
+        if t < t_go + 0.2 - 1e-9:
+            assert c.phase == "wait"
+        else:
+            assert c.phase == "reach" and c.grip_force_N == 0.0  # open while reaching
+            targets.append(c.p_world_target.copy())
+            p_hand = c.p_world_target.copy()  # a perfectly tracking arm
+            if np.linalg.norm(p_hand - goal) < pr.close_distance_m:
+                break
+    targets = np.array(targets)
+    speed = np.linalg.norm(np.diff(targets, axis=0), axis=1) / dt
+    # Bell-shaped: slow start, peak in the middle, ~1.875 * distance / T at the peak.
+    k = np.argmax(speed)
+    assert 0.3 < k / len(speed) < 0.7
+    assert speed.max() == pytest.approx(1.875 * np.linalg.norm(goal - start) / 0.8, rel=0.05)
+    # Online correction: a fresh receiver whose object moves 3 cm sideways mid-reach
+    # re-aims and ends its reach at the moved grasp point.
+    h2 = SimulatedHuman(pr, Role.RECEIVER, obj=obj)
+    h2.reset(_obs(0.0, start))
+    h2.step(_obs(0.001, start, obj=p_obj, cues=("go",)))
+    moved = p_obj + np.array([0.0, 0.03, 0.0])
+    p2, t2 = start.copy(), 0.001
+    while t2 < 1.5:
+        t2 += dt
+        c2 = h2.step(_obs(t2, p2, obj=p_obj if t2 < 0.5 else moved))
+        p2 = c2.p_world_target
+        if c2.phase == "grasp":
+            break
+    assert c2.phase == "grasp"
+    np.testing.assert_allclose(p2, moved + obj.grasp_offset(False), atol=pr.close_distance_m)
+    assert p2[1] > 0.015
+    # Within reach of the grasp point: it closes with its grasp force.
+    t += dt
+    c = h.step(_obs(t, goal, obj=p_obj, width=0.11))
+    assert c.phase == "grasp" and c.grip_force_N == pytest.approx(pr.grasp_force_N)
+    t += dt
+    c = h.step(_obs(t, goal, obj=p_obj, width=0.09))
+    assert c.phase == "grasp"
+    # Pads touch: transfer. The grip follows the load it carries (slope k).
+    t += dt
+    c = h.step(_obs(t, goal, obj=p_obj, normal=2.0, width=0.07))
+    assert c.phase == "transfer"
+    W = obj.weight_N
+    grips, loads = [], []
+    for i in range(600):
+        t += dt
+        load = min(W, W * i / 300)
+        c = h.step(_obs(t, goal, obj=p_obj, normal=5.0, width=0.07, tangential=load))
+        grips.append(c.grip_force_N)
+        loads.append(load)
+        if c.phase != "transfer":
+            break
+    assert c.phase == "retract"
+    # It raised its hand while taking the load (seed 000 Fig. 7) and lifts by feed-forward.
+    assert c.p_world_target[2] == pytest.approx(goal[2] + pr.raise_m, abs=1e-6)
+    assert c.wrench_ff[2] == pytest.approx(pr.load_compensation * W)
+    # Grip never below the law for the felt load.
+    law = [
+        grip_force_law(x, offset_N=2.0, gain=2.0, friction=0.7, margin=1.5, max_N=40.0)
+        for x in loads
+    ]
+    assert np.all(np.array(grips) >= np.array(law) - 1e-9)
+    assert grips[-1] == pytest.approx(law[-1])
+    # It retracts toward its start, holding the object.
+    for _ in range(2000):
+        t += dt
+        c = h.step(_obs(t, c.p_world_target, obj=p_obj, normal=12.0, width=0.07, tangential=W))
+    assert c.phase == "done" and c.grip_force_N > 0.0
+    np.testing.assert_allclose(c.p_world_target[:2], start[:2], atol=1e-9)
+
+
+def test_receiver_that_closes_on_nothing_reaches_again() -> None:
+    obj = get_object("bottle")
+    pr = HumanParams(reaction_delay_s=0.1)
+    h = SimulatedHuman(pr, Role.RECEIVER, obj=obj)
+    goal = np.array([0.6, 0.0, 1.0]) + obj.grasp_offset(False)
+    h.reset(_obs(0.0, goal))
+    h.step(_obs(0.001, goal, cues=("go",)))
+    c = h.step(_obs(0.2, goal, obj=np.array([0.6, 0.0, 1.0])))
+    assert c.phase == "grasp"
+    c = h.step(_obs(0.3, goal, width=0.002))
+    assert c.phase == "reach" and c.grip_force_N == 0.0
+
+
+def _giver_at_handover(pr: HumanParams, obj) -> tuple[SimulatedHuman, float, np.ndarray]:
+    """A giver that has reached and presents; returns it, the time and its hand position."""
+    h = SimulatedHuman(pr, Role.GIVER, obj=obj)
+    W = obj.weight_N
+    start = np.array(pr.p_world_start)
+    h.reset(_obs(0.0, start, tangential=W, normal=12.0, width=obj.grip_width_m))
+    c = h.step(_obs(0.001, start, tangential=W, normal=12.0, cues=("go",)))
+    assert c.phase == "wait" and c.grip_force_N > 0.0  # holds it from the start
+    t, p = 0.001, start
+    while True:
+        t += 0.001
+        c = h.step(_obs(t, p, tangential=W, normal=12.0))
+        p = c.p_world_target
+        if c.phase == "present":
+            return h, t, p
+        assert c.phase in ("wait", "reach") and t < 3.0
+
+
+def test_giver_grip_decreases_with_felt_load_and_releases_after_safety_grip() -> None:
+    obj = get_object("bottle")
+    pr = HumanParams(load_filter_s=0.0, safety_grip_s=0.15)
+    h, t, p = _giver_at_handover(pr, obj)
+    np.testing.assert_allclose(p, np.array(pr.p_world_handover) + obj.grasp_offset(True))
+    W = obj.weight_N
+    partner = p + obj.grasp_offset(False) - obj.grasp_offset(True)  # robot at the other point
+    # Without a partner near, a drop in load does not start a transfer.
+    c = h.step(_obs(t + 0.001, p, tangential=0.5 * W, partner=partner + np.array([0.0, 0.3, 0.0])))
+    assert c.phase == "present"
+    t += 0.001
+    grips, loads = [], []
+    t_low = None
+    for i in range(800):
+        t += 0.001
+        load = max(W * (1.0 - i / 300), 0.0)
+        c = h.step(_obs(t, p, tangential=load, normal=5.0, partner=partner, width=obj.grip_width_m))
+        if c.phase == "transfer":
+            grips.append(c.grip_force_N)
+            loads.append(load)
+        if t_low is None and load <= pr.release_share * W + pr.load_noise_N:
+            t_low = t
+        if c.phase == "release":
+            break
+    assert c.phase == "release" and c.grip_force_N == 0.0
+    # Monotone: the grip falls as the felt load falls, down to the positive g0.
+    assert np.all(np.diff(grips) <= 1e-12)
+    assert grips[0] > grips[-1] == pytest.approx(pr.grip_offset_N)
+    # Released only after the post-unloading safety grip (Chan et al. 2012).
+    assert t - t_low == pytest.approx(pr.safety_grip_s, abs=2e-3)
+    # It opens, then retracts to its start.
+    for _ in range(1500):
+        t += 0.001
+        c = h.step(_obs(t, c.p_world_target, width=0.11, partner=partner))
+    assert c.phase == "done" and c.grip_force_N == 0.0
+    np.testing.assert_allclose(c.p_world_target, pr.p_world_start, atol=1e-9)
+
+
+def test_giver_holds_on_when_the_receiver_aborts() -> None:
+    obj = get_object("bottle")
+    pr = HumanParams(load_filter_s=0.0, safety_grip_s=0.15, abort_hold_s=0.2)
+    h, t, p = _giver_at_handover(pr, obj)
+    W = obj.weight_N
+    partner = p + obj.grasp_offset(False) - obj.grasp_offset(True)
+    for _ in range(50):  # the partner takes half the load...
+        t += 0.001
+        c = h.step(_obs(t, p, tangential=0.5 * W, normal=5.0, partner=partner))
+    assert c.phase == "transfer"
+    for _ in range(1000):  # ...then lets go again (seed 004's abort), hand still there
+        t += 0.001
+        c = h.step(_obs(t, p, tangential=W, normal=5.0, partner=partner))
+        assert c.grip_force_N > 0.0
+    assert c.phase == "present"
+    # Taking load again restarts the transfer.
+    c = h.step(_obs(t + 0.001, p, tangential=0.5 * W, normal=5.0, partner=partner))
+    assert c.phase == "transfer"
+
+
+def test_giver_lets_go_when_pulled() -> None:
+    obj = get_object("bottle")
+    pr = HumanParams(load_filter_s=0.0, safety_grip_s=0.15, pull_release_N=5.0)
+    h, t, p = _giver_at_handover(pr, obj)
+    W = obj.weight_N
+    partner = p + obj.grasp_offset(False) - obj.grasp_offset(True)
+    # The partner holds but pulls toward itself (-x): the hand is dragged 2 cm.
+    dragged = p + np.array([-0.02, 0.0, 0.0])
+    phases = []
+    for _ in range(400):
+        t += 0.001
+        c = h.step(
+            _obs(
+                t, dragged, tangential=W + 8.0, normal=15.0, partner=partner, width=obj.grip_width_m
+            )
+        )
+        phases.append(c.phase)
+    assert "release" in phases
+    assert phases.index("release") - phases.index("transfer") == pytest.approx(150, abs=3)
+
+
+def test_bad_behaviour_params_raise_config_error() -> None:
+    with pytest.raises(ConfigError, match="reach_duration_s"):
+        HumanParams(reach_duration_s=-1.0)
+    with pytest.raises(ConfigError, match="full_load_fraction"):
+        HumanParams(full_load_fraction=1.5)
+    with pytest.raises(ConfigError, match="q_world_hand"):
+        HumanParams(q_world_hand=(1.0, 1.0, 0.0, 0.0))
+    with pytest.raises(ConfigError, match="p_world_start"):
+        HumanParams(p_world_start=(1.0, float("nan"), 0.9))
+    with pytest.raises(ConfigError, match="grasp_force_N"):
+        HumanParams(grasp_force_N=100.0)
+    with pytest.raises(ConfigError, match="hand"):
+        HumanParams(hand="soft")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="role"):
+        SimulatedHuman(HumanParams(), "juggler", obj=get_object("bottle"))
+    with pytest.raises(ConfigError, match="approach axis"):
+        SimulatedHuman(
+            HumanParams(q_world_hand=(1.0, 0.0, 0.0, 0.0)),
+            "giver",
+            obj=get_object("bottle"),
+        )
+
+
+# --------------------------------------------------------------------------- profiles
+
+
+def test_sample_human_reproducible_per_seed_and_varied_across_seeds() -> None:
+    a = sample_human("nominal", np.random.default_rng(0), Role.RECEIVER)
+    b = sample_human("nominal", np.random.default_rng(0), "receiver")
+    c = sample_human("nominal", np.random.default_rng(1), Role.RECEIVER)
+    assert a == b
+    assert a != c
+    assert a.reach_duration_s != c.reach_duration_s
+
+
+def test_sampled_parameters_lie_in_their_ranges() -> None:
+    rng = np.random.default_rng(0)
+    draws = [sample_human("nominal", rng, Role.GIVER) for _ in range(200)]
+
+    def col(f):
+        return np.array([f(p) for p in draws])
+
+    ranges = {
+        "stand": (col(lambda p: p.stand_distance_m), 1.0, 1.3),
+        "start x": (col(lambda p: p.stand_distance_m - p.p_world_start[0]), 0.15, 0.25),
+        "height": (col(lambda p: p.p_world_handover[2]), 0.9, 1.1),
+        "reach": (col(lambda p: p.reach_duration_s), 0.6, 1.2),
+        "delay": (col(lambda p: p.reaction_delay_s), 0.1, 0.3),
+        "K": (col(lambda p: p.hand.stiffness_N_per_m), 200.0, 600.0),
+        "K_rot": (col(lambda p: p.hand.rot_stiffness_Nm_per_rad), 5.0, 20.0),
+        "k grip": (col(lambda p: p.grip_gain), 1.5, 3.0),
+        "safety": (col(lambda p: p.safety_grip_s), 0.1, 0.2),
+        "transfer": (col(lambda p: p.transfer_duration_s), 0.3, 0.5),
+    }
+    for name, (x, lo, hi) in ranges.items():
+        assert lo <= x.min() and x.max() <= hi, name
+        assert x.max() - x.min() > 0.5 * (hi - lo), f"{name} barely varies"
+    # The handover point sits between robot and person, near half the distance.
+    ratio = col(lambda p: p.p_world_handover[0] / p.stand_distance_m)
+    assert 0.45 <= ratio.min() and ratio.max() <= 0.55
+
+
+def test_unknown_profile_lists_valid_ones() -> None:
+    with pytest.raises(ConfigError) as err:
+        sample_human("sleepy", np.random.default_rng(0), Role.GIVER)
+    assert "nominal" in str(err.value)
+    with pytest.raises(ConfigError, match="Generator"):
+        sample_human("nominal", 0, Role.GIVER)  # type: ignore[arg-type]
+
+
+def test_register_profile_adds_a_selectable_profile() -> None:
+    def slow(rng: np.random.Generator, role: Role) -> HumanParams:
+        return dataclasses.replace(sample_nominal(rng, role), reach_duration_s=2.0)
+
+    try:
+        register_profile("test-slow", slow, description="slow reacher")
+        p = sample_human("test-slow", np.random.default_rng(3), Role.RECEIVER)
+        assert p.reach_duration_s == 2.0
+        with pytest.raises(ConfigError, match="exists"):
+            register_profile("test-slow", slow, description="again")
+        register_profile("test-slow", slow, description="again", replace=True)
+        with pytest.raises(ConfigError, match="callable"):
+            register_profile("test-bad", 3, description="x")  # type: ignore[arg-type]
+    finally:
+        HUMAN_PROFILES.pop("test-slow", None)
+
+
+# --------------------------------------------------------------------------- two humans
+
+
+@pytest.mark.slow
+def test_two_simulated_humans_hand_over_a_bottle() -> None:
+    """Human-to-human in physics: the giver releases only once the receiver holds it."""
+    obj = get_object("bottle")
+    pg = HumanParams(reaction_delay_s=0.1)
+    pr = HumanParams(
+        p_world_start=(0.3, 0.0, 0.85), q_world_hand=tuple(Q_ROBOT_LIKE), reaction_delay_s=0.2
+    )
+    p_obj0 = np.array(pg.p_world_start) - obj.grasp_offset(True)
+    spec = _spec()
+    hg = add_human_hand(spec, prefix="giver/", pos=pg.p_world_start, params=pg.hand)
+    hr = add_human_hand(
+        spec, prefix="recv/", pos=pr.p_world_start, quat=Q_ROBOT_LIKE, params=pr.hand
+    )
+    oh = add_object(spec, obj, pos=p_obj0)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    bg, br = HumanBody(model, data, hg, pg.hand), HumanBody(model, data, hr, pr.hand)
+    bg.set_initial_state(pg.p_world_start, Q_H, width_m=obj.grip_width_m, closed=True)
+    ob = oh.body_id(model)
+    mon = ContactMonitor(
+        model,
+        ob,
+        [
+            PartyGeoms("giver", frozenset(bg.geom_ids), bg.pad_geom_ids),
+            PartyGeoms("recv", frozenset(br.geom_ids), br.pad_geom_ids),
+        ],
+    )
+    giver = SimulatedHuman(pg, Role.GIVER, obj=obj)
+    recv = SimulatedHuman(pr, Role.RECEIVER, obj=obj)
+    seen = collections.deque(maxlen=101)  # vision: 0.1 s latency
+
+    def snapshot() -> dict:
+        return {
+            "giver": bg.pose(),
+            "recv": br.pose(),
+            "obj": (data.xpos[ob].copy(), data.xquat[ob].copy()),
+        }
+
+    def observe(body: HumanBody, me: str, other: str, cs, t: float, cues) -> Observation:
+        p, q = body.pose()
+        old = seen[0]
+        return Observation(
+            t_s=t,
+            p_world_ee=p,
+            q_world_ee=q,
+            twist_world_ee=body.twist(),
+            gripper_width_m=body.width_m(),
+            finger_normal_N=cs.pad_normal_N[me].copy(),
+            finger_tangential_N=cs.pad_tangential_N[me].copy(),
+            partner=TrackedPose(t - 0.1, *old[other]),
+            object=TrackedPose(t - 0.1, *old["obj"]),
+            cues=cues,
+        )
+
+    mujoco.mj_forward(model, data)
+    cs = mon.update(data)
+    seen.append(snapshot())
+    giver.reset(observe(bg, "giver", "recv", cs, 0.0, ()))
+    recv.reset(observe(br, "recv", "giver", cs, 0.0, ()))
+    t_both, t_giver_off, first = None, None, {}
+    z0 = data.xpos[ob][2]
+    for i in range(3200):
+        t = data.time
+        cues = ("go",) if i == 300 else ()
+        cg = giver.step(observe(bg, "giver", "recv", cs, t, cues))
+        cr = recv.step(observe(br, "recv", "giver", cs, t, cues))
+        for who, c in (("g", cg), ("r", cr)):
+            first.setdefault((who, c.phase), t)
+        bg.apply(cg)
+        br.apply(cr)
+        mujoco.mj_step(model, data)
+        cs = mon.update(data)
+        seen.append(snapshot())
+        assert not cs.object_on_environment, "dropped"
+        assert not cs.parties_collide, "hands collided"
+        if cs.touching["giver"] and cs.touching["recv"] and t_both is None:
+            t_both = data.time
+        if t_both is not None and not cs.touching["giver"] and t_giver_off is None:
+            t_giver_off = data.time
+    # Phases in the expected order.
+    assert first[("g", "reach")] < first[("g", "present")] < first[("g", "transfer")]
+    assert first[("g", "transfer")] < first[("g", "release")] < first[("g", "retract")]
+    assert first[("r", "reach")] < first[("r", "grasp")] < first[("r", "transfer")]
+    assert first[("r", "transfer")] < first[("r", "retract")]
+    # The giver let go only after the receiver held it; the passing phase (both
+    # in contact) lasts a human-like 0.2-1 s (seed 000 II-A: 300-500 ms).
+    assert t_both is not None and t_giver_off is not None
+    assert 0.2 < t_giver_off - t_both < 1.0
+    # The receiver holds it alone, lifted above where the giver started it.
+    assert cs.touching["recv"] and not cs.touching["giver"]
+    assert data.xpos[ob][2] > z0 + 0.1
+    f_r = cs.wrench_on_object["recv"][2]
+    assert f_r == pytest.approx(obj.weight_N, rel=0.05)

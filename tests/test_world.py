@@ -1,0 +1,176 @@
+"""Whole simulated trials: physical outcomes, determinism, honest failures."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from handoverkit.controllers import CONTROLLERS, ControllerContext, make_controller
+from handoverkit.human.behaviour import SimulatedHuman
+from handoverkit.human.profiles import sample_human
+from handoverkit.metrics import compute_metrics
+from handoverkit.objects import OBJECTS, get_object
+from handoverkit.party import Command, Observation, Role
+from handoverkit.runner import RunOptions, run
+from handoverkit.scenario import ScenarioConfig
+from handoverkit.sim.scene import build_scene
+from handoverkit.sim.world import World
+
+_CLOCK_KEYS = ("wall_time_s", "real_time_factor", "controller_step_us_median", "controller_step_us_p99")
+
+
+def _run(scenario: str, seed: int = 0, **overrides):
+    return run(RunOptions(scenario=scenario, overrides={"seed": seed, **overrides}, progress=False))
+
+
+@pytest.fixture(scope="module")
+def r2h():
+    return _run("r2h")
+
+
+@pytest.fixture(scope="module")
+def h2r():
+    return _run("h2r")
+
+
+@pytest.mark.slow
+def test_r2h_threshold_hands_over_the_bottle(r2h):
+    m = r2h.metrics
+    assert m["success"] is True and m["failure"] is None
+    # The transfer takes a human-like fraction of a second (seed 000 II-A: 0.3-0.5 s).
+    assert 0.05 < m["passing_time_s"] < 1.5
+    assert m["receiver_grasp_time_s"] < m["giver_release_time_s"]
+    assert m["object_slip_mm"] < 5.0
+    trial = r2h.trial
+    # At the end the human holds it alone, lifted above the floor.
+    assert trial.values("/truth/receiver/contact")[-1, 0] == 1.0
+    assert trial.values("/truth/giver/contact")[-1, 0] == 0.0
+    assert trial.values("/truth/object/pose")[-1, 2] > 0.5
+    # The robot's own estimate saw the load go: alpha_hat ended near zero.
+    assert trial.values("/giver/signal/alpha_hat")[-1, 0] < 0.2
+
+
+@pytest.mark.slow
+def test_h2r_threshold_receives_the_bottle(h2r):
+    m = h2r.metrics
+    assert m["success"] is True and m["failure"] is None
+    trial = h2r.trial
+    assert trial.values("/truth/receiver/contact")[-1, 0] == 1.0
+    assert trial.values("/truth/giver/contact")[-1, 0] == 0.0
+    # The robot carries the weight: its sensed load share rose to ~1.
+    assert trial.values("/receiver/signal/alpha_hat")[-1, 0] > 0.8
+
+
+@pytest.mark.slow
+def test_ground_truth_balances_the_object(r2h):
+    """Newton: the two hands' wrenches plus gravity equal m a whenever nothing else touches it."""
+    tr = r2h.trial
+    env = tr.values("/truth/ground/contact")[:, 0] > 0
+    f = tr.values("/truth/giver/wrench")[:, :3] + tr.values("/truth/receiver/wrench")[:, :3]
+    m = tr.meta["object_mass_kg"]
+    a = tr.values("/truth/object/accel")[:, :3]
+    assert np.allclose((f + m * np.array([0, 0, -9.81]))[~env], m * a[~env], atol=1e-9)
+    # ...and the acceleration agrees with the velocity's finite difference on average.
+    v = tr.values("/truth/object/twist")[:, :3]
+    dt = tr.meta["dt_s"]
+    dv = (v[-1] - v[0]) / (len(v) * dt)
+    assert np.allclose(a.mean(axis=0), dv, atol=0.05)
+
+
+@pytest.mark.slow
+def test_same_seed_same_metrics_and_different_seeds_differ(r2h):
+    again = _run("r2h")
+    a = {k: v for k, v in r2h.metrics.items() if k not in _CLOCK_KEYS}
+    b = {k: v for k, v in again.metrics.items() if k not in _CLOCK_KEYS}
+    assert a == b
+    rng = np.random.default_rng
+    h0 = sample_human("nominal", rng(np.random.SeedSequence(0).spawn(2)[0]), Role.RECEIVER)
+    h1 = sample_human("nominal", rng(np.random.SeedSequence(1).spawn(2)[0]), Role.RECEIVER)
+    assert h0 != h1
+
+
+class _OpensEarly:
+    """A giver that opens its hand 0.3 s after "go", before anyone holds the object."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.role = inner.role
+        self.t_open: float | None = None
+
+    def reset(self, obs: Observation) -> None:
+        self.inner.reset(obs)
+
+    def step(self, obs: Observation) -> Command:
+        cmd = self.inner.step(obs)
+        if "go" in obs.cues:
+            self.t_open = obs.t_s + 0.3
+        if self.t_open is not None and obs.t_s >= self.t_open:
+            cmd = dataclasses.replace(cmd, grip_force_N=0.0, phase="open-early")
+        return cmd
+
+
+def _world(config: ScenarioConfig, wrap=None, seed: int = 0) -> World:
+    obj = get_object(config.object)
+    robot_role = Role.GIVER if config.scenario == "r2h" else Role.RECEIVER
+    hp = sample_human(config.human_profile, np.random.default_rng(seed), robot_role.other)
+    scene = build_scene(config, obj, hp)
+    ctx = ControllerContext(
+        role=robot_role,
+        object=obj,
+        hand=scene.hand_params,
+        dt_s=float(scene.model.opt.timestep),
+        start_pos=np.asarray(config.robot.start_pos),
+        start_quat=np.asarray(config.robot.start_quat),
+        retract_pos=np.asarray(config.robot.retract_pos),
+    )
+    robot = make_controller(config.controller, ctx, {})
+    if wrap is not None:
+        robot = wrap(robot)
+    human = SimulatedHuman(hp, robot_role.other, obj=obj)
+    meta = {"seed": seed, "scenario": config.scenario, "controller": config.controller}
+    meta["object"] = config.object
+    meta["object_inertia_com"] = np.asarray(obj.inertia_com).tolist()
+    return World(scene, robot, human, np.random.default_rng(seed + 100), meta)
+
+
+@pytest.mark.slow
+def test_a_giver_that_opens_early_drops_the_object():
+    cfg = ScenarioConfig(scenario="r2h", timeout_s=4.0)
+    res = _world(cfg, wrap=_OpensEarly).run()
+    metrics = compute_metrics(res.trial)
+    assert res.end_reason == "drop"
+    assert metrics["failure"] == "drop" and metrics["success"] is False
+    # Nothing holds it but friction: it fell.
+    assert res.trial.values("/truth/object/pose")[-1, 2] < 0.5
+
+
+@pytest.mark.parametrize("name", sorted(OBJECTS))
+@pytest.mark.parametrize("scenario", ["r2h", "h2r"])
+def test_every_object_and_controller_builds_and_steps_without_nan(name, scenario):
+    for controller in CONTROLLERS:
+        cfg = ScenarioConfig(scenario=scenario, object=name, controller=controller)
+        world = _world(cfg)
+        sc = world.scene
+        m, d = sc.model, sc.data
+        obs = world._robot_obs(0.0, ())
+        world.robot.reset(obs)
+        for _ in range(50):
+            mujoco.mj_step1(m, d)
+            cmd = world.robot.step(world._robot_obs(float(d.time), ()))
+            sc.apply_robot_command(cmd)
+            mujoco.mj_step2(m, d)
+        assert np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
+        # The giver's grasp holds the object during settling: it has not fallen.
+        assert sc.object_pos()[2] > 0.5
+
+
+def test_controller_sees_no_ground_truth():
+    """A robot Observation carries sensor data only: no object pose, no contact wrench."""
+    world = _world(ScenarioConfig(scenario="r2h"))
+    obs = world._robot_obs(0.0, ())
+    assert obs.object is None and obs.image is None
+    names = {f.name for f in dataclasses.fields(Observation)}
+    assert not any("truth" in n for n in names)

@@ -19,7 +19,12 @@ from handoverkit.scenario import ScenarioConfig
 from handoverkit.sim.scene import build_scene
 from handoverkit.sim.world import World
 
-_CLOCK_KEYS = ("wall_time_s", "real_time_factor", "controller_step_us_median", "controller_step_us_p99")
+_CLOCK_KEYS = (
+    "wall_time_s",
+    "real_time_factor",
+    "controller_step_us_median",
+    "controller_step_us_p99",
+)
 
 
 def _run(scenario: str, seed: int = 0, **overrides):
@@ -174,3 +179,15 @@ def test_controller_sees_no_ground_truth():
     assert obs.object is None and obs.image is None
     names = {f.name for f in dataclasses.fields(Observation)}
     assert not any("truth" in n for n in names)
+
+
+@pytest.mark.slow
+def test_bad_ft_samples_are_reported_and_the_grip_holds():
+    """10 % of the F/T samples arrive as NaN: the giver still hands over and says so."""
+    res = _run("r2h", sensors={"ft": {"nan_prob": 0.1}})
+    m = res.metrics
+    assert m["success"] is True
+    assert m["giver_release_time_s"] > m["receiver_grasp_time_s"]
+    bad = res.trial.values("/giver/signal/ft_bad_samples")[:, 0]
+    assert bad[-1] > 100  # about 10 % of the post-calibration samples
+    assert np.all(np.diff(bad) >= 0)

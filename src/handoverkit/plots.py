@@ -263,7 +263,9 @@ def plot_load_share_estimate(
             ax.axvspan(*window, **_SHADE, label="passing phase" if ax is ax_a else None)
         ax.grid(True, lw=0.3)
     ax_a.plot(t, alpha_true, color="k", lw=1.4, label=r"$\alpha_g$ (truth)")
-    ax_a.plot(t, alpha_hat, color="#2ca02c", lw=1.2, ls="--", label=r"$\hat\alpha_g$ (F/T estimate)")
+    ax_a.plot(
+        t, alpha_hat, color="#2ca02c", lw=1.2, ls="--", label=r"$\hat\alpha_g$ (F/T estimate)"
+    )
     ax_a.set_ylabel("load share [-]")
     ax_a.set_ylim(-0.05, 1.1)
     ax_f.plot(t, f_int_true, color="k", lw=1.4, label=r"$\|f_{int}\|$ (truth)")

@@ -99,7 +99,10 @@ class ThresholdController:
     """Seed 000 VI-3 baseline as a :class:`~handoverkit.party.Party`.
 
     Giver phases: ``calibrate`` -> ``approach`` -> ``wait`` -> ``release`` ->
-    ``retract``. Receiver phases: ``calibrate`` -> ``approach`` -> ``close``
+    ``retract``. A bad F/T sample (NaN, missing, an outlier) never moves the
+    phase machine: the estimator holds its last good load share, so the grip
+    is held, and the count of rejected samples is reported in the
+    ``ft_bad_samples`` signal. Receiver phases: ``calibrate`` -> ``approach`` -> ``close``
     -> ``pull``. Before the "go" cue the arm holds its start pose; between
     the "calibrate" and "go" cues it feeds the F/T samples to the tare.
     """
@@ -146,6 +149,7 @@ class ThresholdController:
         self._t_phase = 0.0
         self._goal = np.asarray(self.context.start_pos, dtype=float).copy()
         self._last_partner_stamp = -np.inf
+        self._predicted: np.ndarray | None = None
         self._grip = self.params.grip_force_N if self.role is Role.GIVER else 0.0
         self._n_bad = 0
 
@@ -163,6 +167,9 @@ class ThresholdController:
         if partner is not None and partner.stamp_s > self._last_partner_stamp:
             self._last_partner_stamp = partner.stamp_s
             self._predictor.update(partner.stamp_s, partner.p_world)
+            # Re-predict at the tracker's rate (120 Hz), not at every tick.
+            pred = self._predictor.predict(obs.p_world_ee)
+            self._predicted = np.asarray(pred.p_world, dtype=float)
         w = obs.wrench_ft
         if self._calibrating and w is not None and np.all(np.isfinite(w)):
             self._cal.append(w.copy())
@@ -216,14 +223,12 @@ class ThresholdController:
             stiffness=self._stiffness,
             grip_force_N=self._grip,
             phase=self.phase,
-            signals={"alpha_hat": self._alpha},
+            signals={"alpha_hat": self._alpha, "ft_bad_samples": float(self._n_bad)},
         )
 
     def _predicted_partner(self, obs: Observation) -> np.ndarray | None:
-        if obs.partner is None:
-            return None
-        pred = self._predictor.predict(obs.p_world_ee)
-        return np.asarray(pred.p_world, dtype=float)
+        """The predicted handover position of the partner's hand (seed 000 V-C), or None."""
+        return self._predicted
 
     def _giver(self, obs: Observation, t: float, p: ThresholdParams) -> None:
         if self.phase == "approach":

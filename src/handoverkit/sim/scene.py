@@ -171,6 +171,8 @@ def _hand_params(name: str) -> HandParams:
 
 def _add_environment(spec: mujoco.MjSpec, base_pos: np.ndarray) -> None:
     spec.visual.headlight.ambient = [0.4, 0.4, 0.4]
+    spec.visual.global_.offwidth = 1280  # offscreen buffer for --video
+    spec.visual.global_.offheight = 720
     world = spec.worldbody
     world.add_light(name="key", pos=[0.5, -1.0, 2.5], dir=[0.0, 0.4, -1.0], diffuse=[0.7] * 3)
     world.add_geom(

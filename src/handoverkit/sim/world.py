@@ -20,6 +20,7 @@ recorded for a short while longer), or at ``timeout_s``.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -88,6 +89,7 @@ class World:
         self.tracker = SampledSensor(s.tracker, 7, rng, noise_mask=pose_mask)
         self.vision_robot = SampledSensor(s.vision, 7, rng, noise_mask=pose_mask)
         self.vision_object = SampledSensor(s.vision, 7, rng, noise_mask=pose_mask)
+        self._poses: dict[str, TrackedPose] = {}
         self.roles = {
             "robot": Role.GIVER if cfg.scenario == "r2h" else Role.RECEIVER,
             "human": Role.RECEIVER if cfg.scenario == "r2h" else Role.GIVER,
@@ -95,14 +97,19 @@ class World:
 
     # -- observations -----------------------------------------------------
 
-    @staticmethod
-    def _pose(sample: np.ndarray | None, stamp: float) -> TrackedPose | None:
+    def _pose(self, key: str, sample: np.ndarray | None, stamp: float) -> TrackedPose | None:
+        """The delivered pose sample of sensor ``key`` as a TrackedPose (built once per sample)."""
         if sample is None:
             return None
+        cached = self._poses.get(key)
+        if cached is not None and cached.stamp_s == stamp:
+            return cached
         q = sample[3:7]
-        n = np.linalg.norm(q)
-        q = q / n if np.isfinite(n) and n > 0 else q
-        return TrackedPose(stamp_s=float(stamp), p_world=sample[:3].copy(), q_world=q)
+        n = float(np.sqrt(q @ q))
+        q = q / n if math.isfinite(n) and n > 0 else q.copy()
+        pose = TrackedPose(stamp_s=float(stamp), p_world=sample[:3].copy(), q_world=q)
+        self._poses[key] = pose
+        return pose
 
     def _robot_obs(self, t: float, cues: tuple[str, ...]) -> Observation:
         sc = self.scene
@@ -122,7 +129,7 @@ class World:
             gripper_width_m=sc.robot_width(),
             finger_normal_N=None if fingers is None else fingers[:2].copy(),
             finger_tangential_N=None if fingers is None else fingers[2:].copy(),
-            partner=self._pose(tracked, stamp),
+            partner=self._pose("tracker", tracked, stamp),
             cues=cues,
         )
 
@@ -140,8 +147,8 @@ class World:
             gripper_width_m=sc.human_width(),
             finger_normal_N=None if fingers is None else fingers[:2].copy(),
             finger_tangential_N=None if fingers is None else fingers[2:].copy(),
-            partner=self._pose(seen_robot, st_r),
-            object=self._pose(seen_obj, st_o),
+            partner=self._pose("vision_robot", seen_robot, st_r),
+            object=self._pose("vision_object", seen_obj, st_o),
             cues=cues,
         )
 
@@ -278,7 +285,11 @@ class World:
         trial = rec.to_trial(meta)
         self._derive_truth(trial)
         return WorldResult(
-            trial=trial, end_reason=end_reason, wall_time_s=wall, sim_time_s=sim_time
+            trial=trial,
+            end_reason=end_reason,
+            wall_time_s=wall,
+            sim_time_s=sim_time,
+            frames=frames,
         )
 
     def _push_sensors(self, t: float, contacts: Any) -> None:

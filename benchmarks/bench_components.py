@@ -1,0 +1,78 @@
+"""Median cost of the per-tick building blocks, in microseconds.
+
+    python benchmarks/bench_components.py
+
+Everything here runs inside the 1 kHz loop. Each figure is the median of
+repeated ``timeit`` batches on a mid-trial state; set OPENBLAS_NUM_THREADS=1
+(done here) as the control process does.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import timeit
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import mujoco
+import numpy as np
+
+from handoverkit.controllers import ControllerContext, make_controller
+from handoverkit.human.behaviour import SimulatedHuman
+from handoverkit.human.profiles import sample_human
+from handoverkit.objects import get_object
+from handoverkit.party import Role
+from handoverkit.scenario import ScenarioConfig
+from handoverkit.sim.scene import build_scene
+from handoverkit.sim.world import World
+
+
+def _median_us(fn, number: int = 500, repeat: int = 7) -> float:
+    fn()
+    return statistics.median(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+
+
+def main() -> None:
+    cfg = ScenarioConfig()
+    obj = get_object(cfg.object)
+    hp = sample_human(cfg.human_profile, np.random.default_rng(0), Role.RECEIVER)
+    sc = build_scene(cfg, obj, hp)
+    m, d = sc.model, sc.data
+    ctx = ControllerContext(
+        role=Role.GIVER,
+        object=obj,
+        hand=sc.hand_params,
+        dt_s=float(m.opt.timestep),
+        start_pos=np.asarray(cfg.robot.start_pos),
+        start_quat=np.asarray(cfg.robot.start_quat),
+        retract_pos=np.asarray(cfg.robot.retract_pos),
+    )
+    robot = make_controller("threshold", ctx, {})
+    human = SimulatedHuman(hp, Role.RECEIVER, obj=obj)
+    world = World(sc, robot, human, np.random.default_rng(1))
+    for _ in range(300):
+        mujoco.mj_step(m, d)
+    contacts = sc.contacts.update(d)
+    world._push_sensors(float(d.time), contacts)
+    obs_r = world._robot_obs(float(d.time), ())
+    obs_h = world._human_obs(float(d.time), ())
+    robot.reset(obs_r)
+    human.reset(obs_h)
+    cmd_r = robot.step(obs_r)
+    cmd_h = human.step(obs_h)
+    rows = {
+        "physics mj_step": lambda: mujoco.mj_step(m, d),
+        "contacts.update": lambda: sc.contacts.update(d),
+        "robot Observation": lambda: world._robot_obs(float(d.time), ()),
+        "ThresholdController.step": lambda: robot.step(obs_r),
+        "impedance + gripper (apply_robot_command)": lambda: sc.apply_robot_command(cmd_r),
+        "SimulatedHuman.step": lambda: human.step(obs_h),
+        "HumanBody.apply": lambda: sc.apply_human_command(cmd_h),
+    }
+    for name, fn in rows.items():
+        print(f"{name:44s} {_median_us(fn):8.1f} us")
+
+
+if __name__ == "__main__":
+    main()

@@ -289,3 +289,20 @@ def test_object_from_dict_requires_core_keys() -> None:
             {"mass_kg": 1.0, "geometry": "box", "size_m": [0.1, 0.1, 0.1], "inertia_com": [1, 2]},
             name="x",
         )
+
+
+def test_half_extent_is_the_support_function():
+    from handoverkit.objects import get_object
+
+    box = get_object("box-large")
+    assert box.half_extent_m((1, 0, 0)) == pytest.approx(box.size_m[0] / 2)
+    assert box.half_extent_m((0, 0, 1)) == pytest.approx(box.size_m[2] / 2)
+    d = np.array([1.0, 1.0, 0.0]) / np.sqrt(2)
+    assert box.half_extent_m(d) == pytest.approx((box.size_m[0] + box.size_m[1]) / 2 / np.sqrt(2))
+    bottle = get_object("bottle")
+    r, length = bottle.size_m
+    assert bottle.half_extent_m((0, 1, 0)) == pytest.approx(r)
+    assert bottle.half_extent_m((0, 0, -1)) == pytest.approx(length / 2)
+    hammer = get_object("hammer")
+    assert hammer.half_extent_m((1, 0, 0)) == pytest.approx(hammer.size_m[0])
+    assert hammer.half_extent_m((0, 0, 1)) == pytest.approx(hammer.size_m[1] / 2)

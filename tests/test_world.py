@@ -8,15 +8,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from handoverkit.controllers import CONTROLLERS, ControllerContext, make_controller
-from handoverkit.human.behaviour import SimulatedHuman
+from handoverkit.controllers import CONTROLLERS
 from handoverkit.human.profiles import sample_human
 from handoverkit.metrics import compute_metrics
-from handoverkit.objects import OBJECTS, get_object
+from handoverkit.objects import OBJECTS
 from handoverkit.party import Command, Observation, Role
-from handoverkit.runner import RunOptions, run
+from handoverkit.runner import RunOptions, build_world, run
 from handoverkit.scenario import ScenarioConfig
-from handoverkit.sim.scene import build_scene
 from handoverkit.sim.world import World
 
 _CLOCK_KEYS = (
@@ -117,28 +115,8 @@ class _OpensEarly:
         return cmd
 
 
-def _world(config: ScenarioConfig, wrap=None, seed: int = 0) -> World:
-    obj = get_object(config.object)
-    robot_role = Role.GIVER if config.scenario == "r2h" else Role.RECEIVER
-    hp = sample_human(config.human_profile, np.random.default_rng(seed), robot_role.other)
-    scene = build_scene(config, obj, hp)
-    ctx = ControllerContext(
-        role=robot_role,
-        object=obj,
-        hand=scene.hand_params,
-        dt_s=float(scene.model.opt.timestep),
-        start_pos=np.asarray(config.robot.start_pos),
-        start_quat=np.asarray(config.robot.start_quat),
-        retract_pos=np.asarray(config.robot.retract_pos),
-    )
-    robot = make_controller(config.controller, ctx, {})
-    if wrap is not None:
-        robot = wrap(robot)
-    human = SimulatedHuman(hp, robot_role.other, obj=obj)
-    meta = {"seed": seed, "scenario": config.scenario, "controller": config.controller}
-    meta["object"] = config.object
-    meta["object_inertia_com"] = np.asarray(obj.inertia_com).tolist()
-    return World(scene, robot, human, np.random.default_rng(seed + 100), meta)
+def _world(config: ScenarioConfig, wrap=None) -> World:
+    return build_world(config, robot_wrapper=wrap)
 
 
 @pytest.mark.slow

@@ -381,6 +381,25 @@ class ObjectSpec:
             return self.size_m[1]
         return 2.0 * self.size_m[0]
 
+    def half_extent_m(self, direction_obj: object) -> float:
+        """Extent of the primary part from its centre along a direction (object frame), m.
+
+        The support function of the box or cylinder: how far a hand closing on
+        the primary part reaches in along ``direction_obj`` (for instance the
+        approach axis), so a controller can keep its palm off a deep object.
+        """
+        d = np.asarray(direction_obj, dtype=float)
+        d = d / float(np.linalg.norm(d))
+        if self.geometry == "box":
+            return float(0.5 * np.sum(np.abs(d) * np.asarray(self.size_m)))
+        radius, length = self.size_m[0], self.size_m[1]
+        k = "xyz".index(self.axis)
+        along = abs(float(d[k]))
+        if self.geometry == "capsule":  # a sphere-swept segment
+            return (0.5 * length - radius) * along + radius
+        across = math.sqrt(max(0.0, 1.0 - along * along))
+        return radius * across + 0.5 * length * along
+
     def grasp_offset(self, giver: bool) -> np.ndarray:
         """The giver's (``giver=True``) or the receiver's grasp point, object frame, m."""
         return np.array(self.grasp_offset_giver if giver else self.grasp_offset_receiver)

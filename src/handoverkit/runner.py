@@ -17,9 +17,10 @@ changing a sensor's noise does not change the partner.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +28,10 @@ from handoverkit.config import load_toml, replace_from_dict
 from handoverkit.errors import ConfigError, MissingFileError
 from handoverkit.scenario import SCENARIOS, ScenarioConfig
 from handoverkit.trial import Trial
+
+if TYPE_CHECKING:
+    from handoverkit.party import Party
+    from handoverkit.sim.world import World
 
 
 @dataclass(frozen=True)
@@ -121,15 +126,27 @@ def run(options: RunOptions) -> RunResult:
     return result
 
 
-def _run_world(config: ScenarioConfig, out_dir: Path | None, options: RunOptions) -> RunResult:
+def build_world(
+    config: ScenarioConfig,
+    robot_wrapper: Callable[[Party], Party] | None = None,
+) -> World:
+    """The world of one trial of ``config``, ready to :meth:`~World.run`.
+
+    Builds the object, samples the simulated person from the trial's seed,
+    assembles the scene and the registered robot controller.
+
+    Args:
+        config: the scenario (``r2h`` or ``h2r``).
+        robot_wrapper: optional function applied to the robot controller (to
+            compose behaviour around a registered controller, or to inject a
+            fault in a test).
+    """
     from handoverkit.controllers import ControllerContext, make_controller
     from handoverkit.human.behaviour import SimulatedHuman
     from handoverkit.human.profiles import sample_human
-    from handoverkit.metrics import compute_metrics
     from handoverkit.objects import get_object, objects_from_tables
     from handoverkit.party import Role
     from handoverkit.sim.scene import build_scene
-    from handoverkit.sim.world import World
 
     extra = objects_from_tables(config.objects) if config.objects else None
     obj = get_object(config.object, extra)
@@ -161,7 +178,18 @@ def _run_world(config: ScenarioConfig, out_dir: Path | None, options: RunOptions
         "object_inertia_com": np.asarray(obj.inertia_com).tolist(),
         "config": _config_meta(config),
     }
-    world = World(scene, robot, human, np.random.default_rng(seq_sensors), meta)
+    if robot_wrapper is not None:
+        robot = robot_wrapper(robot)
+    from handoverkit.sim import world as sim_world
+
+    return sim_world.World(scene, robot, human, np.random.default_rng(seq_sensors), meta)
+
+
+def _run_world(config: ScenarioConfig, out_dir: Path | None, options: RunOptions) -> RunResult:
+    from handoverkit.metrics import compute_metrics
+
+    world = build_world(config)
+    scene = world.scene
     res = world.run(progress=options.progress)
     metrics = compute_metrics(res.trial)
     result = RunResult(config=config, trial=res.trial, metrics=metrics, notes=list(res.notes))
@@ -210,4 +238,12 @@ def summary_table(result: RunResult) -> Any:
     return table
 
 
-__all__ = ["RunOptions", "RunResult", "build_config", "registries", "run", "summary_table"]
+__all__ = [
+    "RunOptions",
+    "RunResult",
+    "build_config",
+    "build_world",
+    "registries",
+    "run",
+    "summary_table",
+]

@@ -867,7 +867,7 @@ class ImpedanceController:
         wrench_ff = _vec(where, "command.wrench_ff", command.wrench_ff, 6)
         twist_d = _vec(where, "command.twist_target", command.twist_target, 6)
 
-        if (K < 0.0).any():
+        if min(K.tolist()) < 0.0:
             raise InputError(f"{where}: command.stiffness expected >= 0 on every axis, got {K!r}")
         if M is not None:
             M = _mass(where, M, n)

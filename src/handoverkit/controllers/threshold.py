@@ -49,6 +49,8 @@ class ThresholdParams:
             before the final advance onto the object, m.
         pull_distance_m: how far a receiver pulls back once grasped, m.
         retract_delay_s: a giver waits this long after opening before retracting.
+        stall_s: a receiver that makes no progress this long within 5 cm of the
+            grasp point closes there (its palm has met a deep object), s.
         stiffness: Cartesian stiffness ``[k_p x3, k_o x3]``, N/m and N m/rad.
     """
 
@@ -62,6 +64,7 @@ class ThresholdParams:
     pregrasp_m: float = 0.06
     pull_distance_m: float = 0.20
     retract_delay_s: float = 0.3
+    stall_s: float = 0.25
     stiffness: tuple[float, ...] = (600.0, 600.0, 600.0, 30.0, 30.0, 30.0)
 
     def __post_init__(self) -> None:
@@ -75,7 +78,13 @@ class ThresholdParams:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"ThresholdParams.{name}: expected > 0, got {v!r}")
-        for name in ("stop_distance_m", "pregrasp_m", "pull_distance_m", "retract_delay_s"):
+        for name in (
+            "stop_distance_m",
+            "pregrasp_m",
+            "pull_distance_m",
+            "retract_delay_s",
+            "stall_s",
+        ):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ConfigError(f"ThresholdParams.{name}: expected >= 0, got {v!r}")
@@ -93,6 +102,16 @@ class ThresholdParams:
             raise ConfigError(
                 f"ThresholdParams.stiffness: expected 6 finite values >= 0, got {self.stiffness!r}"
             )
+
+
+def grasp_standoff_m(obj: object, hand: object, approach_world: np.ndarray) -> float:
+    """How far short of an object's grasp point a hand's TCP must stop, m.
+
+    Zero for an object thin enough along the approach axis to fit between the
+    pads and the palm; otherwise the excess plus 5 mm, so the palm stays off it.
+    """
+    depth = float(obj.half_extent_m(approach_world))  # type: ignore[attr-defined]
+    return max(0.0, depth - float(hand.palm_clearance_m) + 0.005)  # type: ignore[attr-defined]
 
 
 class ThresholdController:
@@ -136,6 +155,10 @@ class ThresholdController:
         own = obj.grasp_offset_giver if self.role is Role.GIVER else obj.grasp_offset_receiver
         other = obj.grasp_offset_receiver if self.role is Role.GIVER else obj.grasp_offset_giver
         self._offset_partner_to_own = np.asarray(own, dtype=float) - np.asarray(other, dtype=float)
+        # A deep object would meet the palm before the pads reach its grasp point:
+        # stop that much short along the approach axis (object frame = world).
+        self._approach_axis = rotate(self._q_hand, np.array([0.0, 0.0, 1.0]))
+        self._standoff = grasp_standoff_m(obj, hand, self._approach_axis)
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -152,6 +175,7 @@ class ThresholdController:
         self._predicted: np.ndarray | None = None
         self._grip = self.params.grip_force_N if self.role is Role.GIVER else 0.0
         self._n_bad = 0
+        self._t_moving = 0.0
 
     def reset(self, obs: Observation) -> None:
         """Start a trial holding the current pose."""
@@ -245,7 +269,9 @@ class ThresholdController:
             if arrived and np.linalg.norm(self._shaper.v) < 0.02 and t - self._t_phase > 0.2:
                 self._goal = self._shaper.p.copy()
                 self._enter("wait", t)
-        if self.phase in ("approach", "wait") and self._calibrated:
+        if self.phase == "wait" and self._calibrated:
+            # Only once stopped (seed 000 VI-3): while the arm moves, the hand's
+            # own inertial force would read as a lost load on a light object.
             if self._alpha < p.release_alpha:
                 self._grip = 0.0
                 self._goal = self._shaper.p.copy()
@@ -255,7 +281,7 @@ class ThresholdController:
             self._enter("retract", t)
 
     def _receiver(self, obs: Observation, t: float, p: ThresholdParams) -> None:
-        approach_axis = rotate(self._q_hand, np.array([0.0, 0.0, 1.0]))
+        approach_axis = self._approach_axis
         fn = obs.finger_normal_N
         touching = (
             fn is not None and np.all(np.isfinite(fn)) and float(np.max(fn)) > p.contact_force_N
@@ -263,11 +289,18 @@ class ThresholdController:
         if self.phase == "approach":
             target = self._predicted_partner(obs)
             if target is not None:
-                grasp = target + self._offset_partner_to_own
+                grasp = target + self._offset_partner_to_own - approach_axis * self._standoff
                 pre = grasp - approach_axis * p.pregrasp_m
                 near_pre = np.linalg.norm(obs.p_world_ee - pre) < 0.03
                 self._goal = grasp if near_pre or self._goal_is_grasp(grasp) else pre
-                if touching or np.linalg.norm(obs.p_world_ee - grasp) < p.arrive_tol_m:
+                # Blocked short of the grasp point (the palm meets a deep object):
+                # no progress for stall_s while close to it also means "there".
+                speed = float(np.linalg.norm(obs.twist_world_ee[:3]))
+                near = float(np.linalg.norm(obs.p_world_ee - grasp)) < 0.05
+                if not (near and speed < 0.01):
+                    self._t_moving = t
+                stalled = self._goal_is_grasp(grasp) and t - self._t_moving > p.stall_s
+                if touching or stalled or np.linalg.norm(obs.p_world_ee - grasp) < p.arrive_tol_m:
                     self._goal = obs.p_world_ee.copy()
                     self._grip = p.grip_force_N
                     self._enter("close", t)

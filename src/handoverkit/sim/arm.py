@@ -26,6 +26,7 @@ arm reports after its own sign convention: at rest holding nothing,
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -193,6 +194,7 @@ class Arm:
             ]
         )
         self.tau_max = np.asarray(handles.torque_limits_Nm, dtype=float)
+        self._neg_tau_max = -self.tau_max
         self.q_min = np.asarray(handles.q_min, dtype=float)
         self.q_max = np.asarray(handles.q_max, dtype=float)
         self.q_home = np.asarray(handles.q_home, dtype=float)
@@ -320,9 +322,10 @@ class Arm:
         tau = np.asarray(tau, dtype=float)
         if tau.shape != (self.n_joints,):
             raise InputError(f"Arm.set_torque: expected shape ({self.n_joints},), got {tau.shape}")
-        if not np.isfinite(tau).all():
+        if not math.isfinite(float(tau.sum())):  # NaN and inf propagate into the sum
             raise InputError(f"Arm.set_torque: expected finite torques, got {tau!r}")
-        out = np.clip(tau, -self.tau_max, self.tau_max)
+        # np.minimum/maximum: np.clip's Python wrapper costs several us per call.
+        out = np.minimum(np.maximum(tau, self._neg_tau_max), self.tau_max)
         self.data.ctrl[self._act] = out
         return out
 
@@ -381,9 +384,13 @@ class Arm:
                 f"Arm.set_finger_forces: arm {self.handles.prefix!r} has no hand"
             )
         ctrl = np.asarray(ctrl, dtype=float)
-        if ctrl.shape != (2,) or not np.isfinite(ctrl).all():
+        if ctrl.shape != (2,) or not math.isfinite(float(ctrl[0] + ctrl[1])):
             raise InputError(f"Arm.set_finger_forces: expected 2 finite forces, got {ctrl!r}")
-        self.data.ctrl[self._fa] = np.clip(ctrl, -self._f_max, self._f_max)
+        f = self._f_max
+        self.data.ctrl[self._fa] = (
+            min(max(float(ctrl[0]), -f), f),
+            min(max(float(ctrl[1]), -f), f),
+        )
 
     def set_width(self, width_m: float, *, forward: bool = True) -> None:
         """Place both fingers symmetrically at ``width_m`` at rest (initial placement).

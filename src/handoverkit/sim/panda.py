@@ -241,6 +241,11 @@ class HandParams:
     pad_solref: tuple[float, float] = (0.01, 1.0)  # s, -
     pad_solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
 
+    @property
+    def palm_clearance_m(self) -> float:
+        """Depth from the TCP (pad centre) to the palm face: how far an object may reach in, m."""
+        return self.tcp_z_m - self.finger_base_z_m
+
     def __post_init__(self) -> None:
         o = "HandParams"
         for f in (

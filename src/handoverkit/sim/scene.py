@@ -36,7 +36,7 @@ from handoverkit.scenario import ScenarioConfig
 from handoverkit.sim.arm import Arm, ArmHandles
 from handoverkit.sim.contacts import ContactMonitor, ContactState, PartyGeoms, subtree_geoms
 from handoverkit.sim.panda import HandParams, add_panda, apply_physics_options
-from handoverkit.spatial import cross3, matrix_from_quat
+from handoverkit.spatial import cross3, matrix_from_quat, rotate
 
 
 @dataclass
@@ -224,8 +224,18 @@ def build_scene(config: ScenarioConfig, obj: ObjectSpec, human: HumanParams) -> 
     q_robot = np.asarray(rc.start_quat, dtype=float)
     p_human = np.asarray(human.p_world_start, dtype=float)
     q_human = np.asarray(human.q_world_hand, dtype=float)
-    # The object is upright and its giver grasp point sits in the giver's grasp frame.
-    p_giver = p_robot if robot_gives else p_human
+    # The object is upright and its giver grasp point sits in the giver's grasp
+    # frame, moved out along the approach axis if the object is deeper than the
+    # hand (so the palm does not start inside it).
+    from handoverkit.controllers.threshold import grasp_standoff_m
+
+    if robot_gives:
+        axis = rotate(q_robot, np.array([0.0, 0.0, 1.0]))
+        p_giver = p_robot + axis * grasp_standoff_m(obj, hand, axis)
+    else:
+        axis = rotate(q_human, np.array([0.0, 0.0, 1.0]))
+        clearance = human.hand.palm_clearance_m
+        p_giver = p_human + axis * max(0.0, obj.half_extent_m(axis) - clearance + 0.005)
     p_obj = p_giver - np.asarray(obj.grasp_offset_giver, dtype=float)
     obj_h = add_object(spec, obj, name="object", pos=tuple(p_obj))
     human_h = add_human_hand(

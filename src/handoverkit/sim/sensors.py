@@ -19,6 +19,7 @@ Default figures (cited per sensor in :data:`SENSOR_PRESETS`):
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -130,6 +131,8 @@ class SampledSensor:
         self._bias = _vec("bias", p.bias, self.dim) + bias_std * self.rng.standard_normal(self.dim)
         self._drift = _vec("drift_per_s", p.drift_per_s, self.dim)
         self._period_s = 1.0 / p.rate_hz
+        self._has_noise = bool(self._noise.any())
+        self._has_drift = bool(self._drift.any())
 
     @property
     def bias(self) -> np.ndarray:
@@ -152,15 +155,18 @@ class SampledSensor:
         if t_s + 1e-9 < self._next_sample_s:
             return
         # Keep the sampling grid: the next sample is one period after this one.
-        self._next_sample_s += self._period_s * max(
-            1.0, np.floor((t_s - self._next_sample_s) / self._period_s + 1e-9) + 1.0
+        period = self._period_s
+        self._next_sample_s += period * max(
+            1.0, math.floor((t_s - self._next_sample_s) / period + 1e-9) + 1.0
         )
         p = self.params
         if p.dropout_prob and self.rng.random() < p.dropout_prob:
             return
-        sample = value + self._bias + self._drift * t_s
-        if self._noise.any():
-            sample = sample + self._noise * self.rng.standard_normal(self.dim)
+        sample = value + self._bias
+        if self._has_drift:
+            sample += self._drift * t_s
+        if self._has_noise:
+            sample += self._noise * self.rng.standard_normal(self.dim)
         if p.nan_prob and self.rng.random() < p.nan_prob:
             sample = np.full(self.dim, np.nan)
         self._queue.append((t_s + p.latency_s, t_s, sample))

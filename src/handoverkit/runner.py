@@ -17,6 +17,7 @@ changing a sensor's noise does not change the partner.
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,8 +81,9 @@ def registries() -> dict[str, dict[str, str]]:
     from handoverkit.objects import OBJECTS
 
     def first_line(obj: Any) -> str:
-        doc = getattr(obj, "description", None) or getattr(obj, "__doc__", None) or ""
-        return str(doc).strip().splitlines()[0] if str(doc).strip() else ""
+        doc = str(getattr(obj, "description", None) or getattr(obj, "__doc__", None) or "")
+        line = doc.strip().splitlines()[0] if doc.strip() else ""
+        return re.split(r";\s|\.\s(?=[A-Z])", line)[0].strip()
 
     return {
         "scenarios": dict(SCENARIOS),

@@ -1,0 +1,105 @@
+"""Success over the object registry: every object, both directions, several seeds.
+
+    python benchmarks/bench_registry.py --seeds 6 --out runs/bench_registry.jsonl
+
+Runs ``r2h`` and ``h2r`` with a controller (default ``threshold``) for every
+registered object and seeds ``0..N-1`` on a local process pool, and prints a
+success table with the median passing time and internal force per object.
+One JSON line per finished trial: an interrupted run resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from handoverkit.objects import OBJECTS
+from handoverkit.progress import SimProgress
+
+KEYS = ("success", "failure", "passing_time_s", "internal_force_mean_N", "real_time_factor")
+
+
+def _trial(job: tuple[str, str, int, str]) -> dict:
+    from handoverkit.errors import HandoverError
+    from handoverkit.runner import RunOptions, run
+
+    scenario, obj, seed, controller = job
+    row: dict = {"scenario": scenario, "object": obj, "seed": seed, "controller": controller}
+    try:
+        res = run(
+            RunOptions(
+                scenario=scenario,
+                overrides={"seed": seed, "object": obj, "controller": controller},
+                progress=False,
+            )
+        )
+        row.update({k: res.metrics[k] for k in KEYS})
+    except HandoverError as exc:
+        row.update(success=False, failure=f"error: {exc}")
+    return row
+
+
+def _median(values: list[float]) -> str:
+    return f"{statistics.median(values):.3f}" if values else "-"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--seeds", type=int, default=6)
+    ap.add_argument("--controller", default="threshold")
+    ap.add_argument("--objects", nargs="+", default=sorted(OBJECTS))
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--out", type=Path, default=Path("runs/bench_registry.jsonl"))
+    args = ap.parse_args()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    rows = []
+    if args.out.exists():
+        rows = [json.loads(line) for line in args.out.read_text().splitlines() if line.strip()]
+    done = {(r["scenario"], r["object"], r["seed"], r["controller"]) for r in rows}
+    jobs = [
+        (sc, obj, seed, args.controller)
+        for sc in ("r2h", "h2r")
+        for obj in args.objects
+        for seed in range(args.seeds)
+        if (sc, obj, seed, args.controller) not in done
+    ]
+    if jobs:
+        bar = SimProgress(len(jobs), description="trials", unit="trials")
+        with ProcessPoolExecutor(args.workers) as pool, args.out.open("a") as fh:
+            for row in pool.map(_trial, jobs):
+                fh.write(json.dumps(row) + "\n")
+                fh.flush()
+                rows.append(row)
+                bar.update(1)
+        bar.close()
+    print(f"{'scenario':8s} {'object':13s} {'success':>8s} {'passing_s':>10s} {'f_int_N':>8s}")
+    for sc in ("r2h", "h2r"):
+        for obj in args.objects:
+            sel = [
+                r
+                for r in rows
+                if r["scenario"] == sc and r["object"] == obj and r["controller"] == args.controller
+            ]
+            if not sel:
+                continue
+            ok = [r for r in sel if r["success"]]
+            pt = [r["passing_time_s"] for r in ok if r.get("passing_time_s") is not None]
+            fi = [
+                r["internal_force_mean_N"] for r in ok if r.get("internal_force_mean_N") is not None
+            ]
+            print(
+                f"{sc:8s} {obj:13s} {len(ok):>4d}/{len(sel):<3d} "
+                f"{_median(pt):>10s} {_median(fi):>8s}"
+            )
+
+
+if __name__ == "__main__":
+    main()

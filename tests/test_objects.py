@@ -306,3 +306,13 @@ def test_half_extent_is_the_support_function():
     hammer = get_object("hammer")
     assert hammer.half_extent_m((1, 0, 0)) == pytest.approx(hammer.size_m[0])
     assert hammer.half_extent_m((0, 0, 1)) == pytest.approx(hammer.size_m[1] / 2)
+
+
+def test_grasp_standoff_keeps_a_palm_off_deep_objects():
+    from handoverkit.objects import get_object
+
+    x = (1.0, 0.0, 0.0)
+    # A bottle (3.5 cm radius) fits a 5.3 cm palm clearance: no standoff.
+    assert get_object("bottle").grasp_standoff_m(x, 0.053) == 0.0
+    # The large box is 6 cm deep from its centre: stop 0.7 cm + 5 mm short.
+    assert get_object("box-large").grasp_standoff_m(x, 0.053) == pytest.approx(0.012)

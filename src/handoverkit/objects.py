@@ -400,6 +400,16 @@ class ObjectSpec:
         across = math.sqrt(max(0.0, 1.0 - along * along))
         return radius * across + 0.5 * length * along
 
+    def grasp_standoff_m(self, approach_obj: object, palm_clearance_m: float) -> float:
+        """How far short of a grasp point a hand's TCP stops along its approach axis, m.
+
+        Zero when the object fits between the pads and the palm (its
+        :meth:`half_extent_m` along the approach is at most the hand's
+        ``palm_clearance_m``); otherwise the excess plus 5 mm, so the palm
+        stays off a deep object and the pads still close on it.
+        """
+        return max(0.0, self.half_extent_m(approach_obj) - float(palm_clearance_m) + 0.005)
+
     def grasp_offset(self, giver: bool) -> np.ndarray:
         """The giver's (``giver=True``) or the receiver's grasp point, object frame, m."""
         return np.array(self.grasp_offset_giver if giver else self.grasp_offset_receiver)

@@ -104,16 +104,6 @@ class ThresholdParams:
             )
 
 
-def grasp_standoff_m(obj: object, hand: object, approach_world: np.ndarray) -> float:
-    """How far short of an object's grasp point a hand's TCP must stop, m.
-
-    Zero for an object thin enough along the approach axis to fit between the
-    pads and the palm; otherwise the excess plus 5 mm, so the palm stays off it.
-    """
-    depth = float(obj.half_extent_m(approach_world))  # type: ignore[attr-defined]
-    return max(0.0, depth - float(hand.palm_clearance_m) + 0.005)  # type: ignore[attr-defined]
-
-
 class ThresholdController:
     """Seed 000 VI-3 baseline as a :class:`~handoverkit.party.Party`.
 
@@ -158,7 +148,7 @@ class ThresholdController:
         # A deep object would meet the palm before the pads reach its grasp point:
         # stop that much short along the approach axis (object frame = world).
         self._approach_axis = rotate(self._q_hand, np.array([0.0, 0.0, 1.0]))
-        self._standoff = grasp_standoff_m(obj, hand, self._approach_axis)
+        self._standoff = obj.grasp_standoff_m(self._approach_axis, hand.palm_clearance_m)
         self._reset_state()
 
     def _reset_state(self) -> None:

@@ -227,15 +227,12 @@ def build_scene(config: ScenarioConfig, obj: ObjectSpec, human: HumanParams) -> 
     # The object is upright and its giver grasp point sits in the giver's grasp
     # frame, moved out along the approach axis if the object is deeper than the
     # hand (so the palm does not start inside it).
-    from handoverkit.controllers.threshold import grasp_standoff_m
-
     if robot_gives:
         axis = rotate(q_robot, np.array([0.0, 0.0, 1.0]))
-        p_giver = p_robot + axis * grasp_standoff_m(obj, hand, axis)
+        p_giver = p_robot + axis * obj.grasp_standoff_m(axis, hand.palm_clearance_m)
     else:
         axis = rotate(q_human, np.array([0.0, 0.0, 1.0]))
-        clearance = human.hand.palm_clearance_m
-        p_giver = p_human + axis * max(0.0, obj.half_extent_m(axis) - clearance + 0.005)
+        p_giver = p_human + axis * obj.grasp_standoff_m(axis, human.hand.palm_clearance_m)
     p_obj = p_giver - np.asarray(obj.grasp_offset_giver, dtype=float)
     obj_h = add_object(spec, obj, name="object", pos=tuple(p_obj))
     human_h = add_human_hand(

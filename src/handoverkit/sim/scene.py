@@ -29,22 +29,21 @@ from handoverkit.control.gripper import GripperController
 from handoverkit.control.impedance import ImpedanceController, ImpedanceParams
 from handoverkit.human.behaviour import HumanParams
 from handoverkit.human.hand import HumanBody, HumanHandles, add_human_hand
-from handoverkit.mechanics import GRAVITY
 from handoverkit.objects import ObjectHandles, ObjectSpec, add_object
 from handoverkit.party import Command
 from handoverkit.scenario import ScenarioConfig
 from handoverkit.sim.arm import Arm, ArmHandles
-from handoverkit.sim.contacts import ContactMonitor, ContactState, PartyGeoms, subtree_geoms
+from handoverkit.sim.contacts import ContactMonitor, PartyGeoms, subtree_geoms
 from handoverkit.sim.panda import HandParams, add_panda, apply_physics_options
-from handoverkit.spatial import cross3, matrix_from_quat, rotate
+from handoverkit.spatial import rotate
 
 
 @dataclass
 class Scene:
     """A compiled handover scene with accessors for the world loop.
 
-    Ground-truth accessors (``object_*``) are for the recorder and scoring;
-    the world never hands them to a controller.
+    The ground-truth accessor (``object_pos``) is for the recorder, the
+    termination check and scoring; the world never hands it to a controller.
     """
 
     config: ScenarioConfig
@@ -62,9 +61,7 @@ class Scene:
     object_handles: ObjectHandles
     contacts: ContactMonitor
     object_body: int
-    object_qadr: int
     object_vadr: int
-    robot_tcp_site: int
     q_null: np.ndarray
 
     # -- robot --------------------------------------------------------------
@@ -121,48 +118,6 @@ class Scene:
     def object_pos(self) -> np.ndarray:
         """Object CoM position, world, m."""
         return self.data.xipos[self.object_body].copy()
-
-    def object_quat(self) -> np.ndarray:
-        """Object orientation ``(w, x, y, z)``."""
-        return self.data.xquat[self.object_body].copy()
-
-    def object_twist(self) -> np.ndarray:
-        """Object CoM twist ``[v; omega]``, world."""
-        d = self.data
-        a = self.object_vadr
-        v_origin = d.qvel[a : a + 3]
-        omega_local = d.qvel[a + 3 : a + 6]
-        R = d.xmat[self.object_body].reshape(3, 3)
-        omega = R @ omega_local
-        r = d.xipos[self.object_body] - d.xpos[self.object_body]
-        return np.concatenate((v_origin + cross3(omega, r), omega))
-
-    def object_accel(self, contacts: ContactState) -> np.ndarray:
-        """Object CoM acceleration from Newton-Euler on the contact wrenches, world.
-
-        ``m a = sum(f) + m g``; ``J w_dot = sum(tau) - w x J w``. Exact for the
-        forces the solver applied (no finite differencing of velocities).
-        """
-        spec = self.object_spec
-        m = spec.mass_kg
-        total = np.zeros(6)
-        for w in contacts.wrench_on_object.values():
-            total += w
-        a_lin = total[:3] / m + GRAVITY
-        R = self.data.xmat[self.object_body].reshape(3, 3)
-        J = R @ np.asarray(spec.inertia_com, dtype=float) @ R.T
-        omega = self.object_twist()[3:]
-        a_ang = np.linalg.solve(J, total[3:] - cross3(omega, J @ omega))
-        return np.concatenate((a_lin, a_ang))
-
-    def object_in_hand(self, party: str) -> np.ndarray:
-        """Object CoM in the grasp frame of ``party`` (``"robot"`` or ``"human"``), m."""
-        if party == "robot":
-            p, q = self.arm.tcp_pose()
-        else:
-            p, q = self.human_body.pose()
-        R = matrix_from_quat(q)
-        return R.T @ (self.object_pos() - p)
 
 
 def _hand_params(name: str) -> HandParams:
@@ -287,9 +242,7 @@ def build_scene(config: ScenarioConfig, obj: ObjectSpec, human: HumanParams) -> 
         object_handles=obj_h,
         contacts=monitor,
         object_body=object_body,
-        object_qadr=int(model.jnt_qposadr[jnt]),
         object_vadr=int(model.jnt_dofadr[jnt]),
-        robot_tcp_site=int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, robot_h.tcp_site)),
         q_null=q0,
     )
 

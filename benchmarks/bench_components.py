@@ -72,6 +72,33 @@ def main() -> None:
     }
     for name, fn in rows.items():
         print(f"{name:44s} {_median_us(fn):8.1f} us")
+    print(f"{'world loop per tick, threshold controller':44s} {_loop_us(None):8.1f} us")
+    print(f"{'world loop per tick, constant command':44s} {_loop_us(_Constant):8.1f} us")
+
+
+class _Constant:
+    """A robot party that repeats its first command: the world's own cost per tick."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.role = inner.role
+        self.cmd = None
+
+    def reset(self, obs) -> None:
+        self.inner.reset(obs)
+        self.cmd = self.inner.step(obs)
+
+    def step(self, obs):
+        return self.cmd
+
+
+def _loop_us(wrapper) -> float:
+    """Wall time of a whole 3 s r2h trial's loop per tick, us."""
+    from handoverkit.runner import RunOptions, build_config, build_world
+
+    world = build_world(build_config(RunOptions(overrides={"timeout_s": 3.0})), wrapper)
+    res = world.run()
+    return res.wall_time_s / len(res.trial.series("/truth/object/pose")) * 1e6
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ design: this is the switching strategy the fluid controller is compared with.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,6 +52,10 @@ class ThresholdParams:
         retract_delay_s: a giver waits this long after opening before retracting.
         stall_s: a receiver that makes no progress this long within 5 cm of the
             grasp point closes there (its palm has met a deep object), s.
+        grasp_timeout_s: a receiver whose closing hand has not grasped after
+            this long (or closed past the object) opens and approaches again, s.
+        ft_contact_N: wrist force (tared, empty hand) that a receiver's final
+            advance takes as touching the object, N.
         stiffness: Cartesian stiffness ``[k_p x3, k_o x3]``, N/m and N m/rad.
     """
 
@@ -65,6 +70,8 @@ class ThresholdParams:
     pull_distance_m: float = 0.20
     retract_delay_s: float = 0.3
     stall_s: float = 0.25
+    grasp_timeout_s: float = 1.0
+    ft_contact_N: float = 3.0
     stiffness: tuple[float, ...] = (600.0, 600.0, 600.0, 30.0, 30.0, 30.0)
 
     def __post_init__(self) -> None:
@@ -84,6 +91,8 @@ class ThresholdParams:
             "pull_distance_m",
             "retract_delay_s",
             "stall_s",
+            "grasp_timeout_s",
+            "ft_contact_N",
         ):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -104,6 +113,10 @@ class ThresholdParams:
             )
 
 
+_SEARCH_M = (0.0, 0.03, -0.02, 0.015)
+"""Receiver's retries: shifts of the grasp point along the approach axis, m."""
+
+
 class ThresholdController:
     """Seed 000 VI-3 baseline as a :class:`~handoverkit.party.Party`.
 
@@ -111,8 +124,14 @@ class ThresholdController:
     ``retract``. A bad F/T sample (NaN, missing, an outlier) never moves the
     phase machine: the estimator holds its last good load share, so the grip
     is held, and the count of rejected samples is reported in the
-    ``ft_bad_samples`` signal. Receiver phases: ``calibrate`` -> ``approach`` -> ``close``
-    -> ``pull``. Before the "go" cue the arm holds its start pose; between
+    ``ft_bad_samples`` signal.
+
+    Receiver phases: ``calibrate`` -> ``approach`` (to a pre-grasp pose, then
+    advancing as deep as the hand allows) -> ``close`` (on finger contact, a
+    wrist-force bump, a stall or arrival) -> ``pull``; a grasp that misses goes
+    ``close`` -> ``reopen`` -> ``approach`` and tries again.
+
+    Before the "go" cue the arm holds its start pose; between
     the "calibrate" and "go" cues it feeds the F/T samples to the tare.
     """
 
@@ -149,6 +168,8 @@ class ThresholdController:
         # stop that much short along the approach axis (object frame = world).
         self._approach_axis = rotate(self._q_hand, np.array([0.0, 0.0, 1.0]))
         self._standoff = obj.grasp_standoff_m(self._approach_axis, hand.palm_clearance_m)
+        depth = obj.half_extent_m(self._approach_axis)
+        self._insert = max(0.0, hand.palm_clearance_m - depth - 0.005)  # room behind the pads
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -166,6 +187,9 @@ class ThresholdController:
         self._grip = self.params.grip_force_N if self.role is Role.GIVER else 0.0
         self._n_bad = 0
         self._t_moving = 0.0
+        self._n_retries = 0
+        self._final = False
+        self._f_contact = 0.0
 
     def reset(self, obs: Observation) -> None:
         """Start a trial holding the current pose."""
@@ -193,6 +217,8 @@ class ThresholdController:
             est = self._estimator.update(obs.t_s, w, obs.q_world_ft)
             if est.valid:
                 self._alpha = float(est.alpha)
+                f = est.f_world_on_object
+                self._f_contact = math.sqrt(float(f @ f))
             else:
                 self._n_bad += 1
 
@@ -237,7 +263,11 @@ class ThresholdController:
             stiffness=self._stiffness,
             grip_force_N=self._grip,
             phase=self.phase,
-            signals={"alpha_hat": self._alpha, "ft_bad_samples": float(self._n_bad)},
+            signals={
+                "alpha_hat": self._alpha,
+                "f_hand_N": self._f_contact,
+                "ft_bad_samples": float(self._n_bad),
+            },
         )
 
     def _predicted_partner(self, obs: Observation) -> np.ndarray | None:
@@ -281,16 +311,25 @@ class ThresholdController:
             if target is not None:
                 grasp = target + self._offset_partner_to_own - approach_axis * self._standoff
                 pre = grasp - approach_axis * p.pregrasp_m
-                near_pre = np.linalg.norm(obs.p_world_ee - pre) < 0.03
-                self._goal = grasp if near_pre or self._goal_is_grasp(grasp) else pre
-                # Blocked short of the grasp point (the palm meets a deep object):
-                # no progress for stall_s while close to it also means "there".
+                if np.linalg.norm(obs.p_world_ee - pre) < 0.03:
+                    self._final = True
+                # The final advance closes on contact (seed 000 VI-3). The object
+                # may not be where an upright model of it in the partner's hand
+                # says (a hammer tilts about the giver's pinch): after a miss the
+                # next try searches further in, then further out.
+                shift = _SEARCH_M[self._n_retries % len(_SEARCH_M)]
+                deep = grasp + approach_axis * min(shift, self._insert)
+                self._goal = deep if self._final else pre
                 speed = float(np.linalg.norm(obs.twist_world_ee[:3]))
-                near = float(np.linalg.norm(obs.p_world_ee - grasp)) < 0.05
-                if not (near and speed < 0.01):
+                near = float(np.linalg.norm(obs.p_world_ee - deep)) < 0.06
+                if not (self._final and near and speed < 0.01):
                     self._t_moving = t
-                stalled = self._goal_is_grasp(grasp) and t - self._t_moving > p.stall_s
-                if touching or stalled or np.linalg.norm(obs.p_world_ee - grasp) < p.arrive_tol_m:
+                stalled = t - self._t_moving > p.stall_s  # blocked: the palm met it
+                bumped = self._final and self._f_contact > p.ft_contact_N
+                arrived = (
+                    self._final and np.linalg.norm(obs.p_world_ee - deep) < 0.5 * p.arrive_tol_m
+                )
+                if touching or bumped or stalled or arrived:
                     self._goal = obs.p_world_ee.copy()
                     self._grip = p.grip_force_N
                     self._enter("close", t)
@@ -300,9 +339,18 @@ class ThresholdController:
                 and np.all(np.isfinite(fn))
                 and float(np.min(fn)) >= p.grasped_fraction * p.grip_force_N
             )
+            # Closed past the object (missed it), or no grasp in time: open and
+            # approach again instead of waiting forever with an empty hand.
+            missed = obs.gripper_width_m < self._obj.grip_width_m - 0.01
             if grasped:
                 self._goal = obs.p_world_ee - approach_axis * p.pull_distance_m
                 self._enter("pull", t)
-
-    def _goal_is_grasp(self, grasp: np.ndarray) -> bool:
-        return bool(np.linalg.norm(self._goal - grasp) < 0.02)
+            elif missed or t - self._t_phase > p.grasp_timeout_s:
+                self._grip = 0.0
+                self._final = False
+                self._goal = obs.p_world_ee - approach_axis * p.pregrasp_m
+                self._enter("reopen", t)
+        elif self.phase == "reopen":
+            if obs.gripper_width_m >= self.context.hand.max_width_m - 0.005:
+                self._n_retries += 1
+                self._enter("approach", t)

@@ -62,7 +62,6 @@ class Scene:
     contacts: ContactMonitor
     object_body: int
     object_vadr: int
-    q_null: np.ndarray
 
     # -- robot --------------------------------------------------------------
 
@@ -243,7 +242,6 @@ def build_scene(config: ScenarioConfig, obj: ObjectSpec, human: HumanParams) -> 
         contacts=monitor,
         object_body=object_body,
         object_vadr=int(model.jnt_dofadr[jnt]),
-        q_null=q0,
     )
 
 

@@ -197,8 +197,8 @@ class World:
         last_bar = 0.0
         step_us = 0.0
         human_cues: tuple[str, ...] = ()
-        obs_h: Observation | None = None
-        cmd_h: Command | None = None
+        obs_h = self._human_obs(float(d.time), ())  # replaced at tick 0
+        cmd_h = Command(p_world_target=obs_h.p_world_ee, q_world_target=obs_h.q_world_ee)
         frames: list[tuple[float, np.ndarray]] = []
         next_frame = 0.0
         for _tick in range(n_max - 1):

@@ -201,7 +201,7 @@ class World:
         cmd_h = Command(p_world_target=obs_h.p_world_ee, q_world_target=obs_h.q_world_ee)
         frames: list[tuple[float, np.ndarray]] = []
         next_frame = 0.0
-        for _tick in range(n_max - 1):
+        for tick in range(n_max - 1):
             # Positions and velocities of this tick (kinematics, Jacobians, mass
             # matrix); contact forces and the F/T reading are those of the last
             # solver pass, 1 ms old, as on hardware.
@@ -223,7 +223,7 @@ class World:
             cmd_r = self.robot.step(obs_r)
             step_us = (time.perf_counter_ns() - t0) * 1e-3
             human_cues = human_cues + cues
-            if _tick % HUMAN_DECIMATION == 0:
+            if tick % HUMAN_DECIMATION == 0:
                 obs_h = self._human_obs(t, human_cues)
                 cmd_h = self.human.step(obs_h)
                 human_cues = ()

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -159,10 +159,3 @@ class Party(Protocol):
     def step(self, obs: Observation) -> Command:
         """Return the command for this tick."""
         ...
-
-
-def describe(party: Any) -> str:
-    """Human-readable one-line description of a party, for summaries."""
-    name = getattr(party, "name", type(party).__name__)
-    role = getattr(party, "role", None)
-    return f"{name} ({role.value})" if isinstance(role, Role) else str(name)

@@ -74,6 +74,7 @@ METRIC_KEYS = (
     "real_time_factor",
     "controller_step_us_median",
     "controller_step_us_p99",
+    "compiled_kernels",
 )
 """Every key :func:`compute_metrics` returns, in order."""
 
@@ -529,6 +530,8 @@ def compute_metrics(
     - ``sim_time_s``: span of all recorded stamps; ``wall_time_s`` from meta;
       ``real_time_factor = sim_time_s / wall_time_s``.
     - ``controller_step_us_median`` / ``_p99``: of ``/<robot_role>/step_us``.
+    - ``compiled_kernels``: whether the world ran numba kernels by default
+      (:mod:`handoverkit.jit`), from meta; timings depend on it.
     - ``seed``, ``scenario``, ``controller``, ``object``: copied from meta.
 
     Args:
@@ -620,6 +623,7 @@ def compute_metrics(
         "real_time_factor": rtf,
         "controller_step_us_median": step_med,
         "controller_step_us_p99": step_p99,
+        "compiled_kernels": meta.get("compiled_kernels"),
     }
     return {key: _clean(out[key]) for key in METRIC_KEYS}
 

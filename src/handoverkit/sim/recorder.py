@@ -7,7 +7,8 @@ small arrays would cost more than the physics. A :class:`TickRecorder` keeps
   (declared up front with :meth:`declare`; each owns a column slice of the
   row that :meth:`begin_tick` returns), and
 * per-topic buffers for topics that appear later or not every tick
-  (:meth:`add`) and lists for text topics (:meth:`add_text`),
+  (:meth:`add`), lists for named scalars such as a command's signals
+  (:meth:`add_scalars`) and for text topics (:meth:`add_text`),
 
 and :meth:`to_trial` turns them into a :class:`handoverkit.trial.Trial`.
 """
@@ -30,6 +31,7 @@ class TickRecorder:
     def __init__(self, n_max: int) -> None:
         self.n_max = int(n_max)
         self._layout: dict[str, slice] = {}
+        self._sparse: set[str] = set()
         self._width = 0
         self._rows: np.ndarray | None = None
         self._tick_t = np.empty(self.n_max)
@@ -38,18 +40,34 @@ class TickRecorder:
         self._t: dict[str, np.ndarray] = {}
         self._n: dict[str, int] = {}
         self._text: dict[str, tuple[list[float], list[str]]] = {}
+        self._scalars: dict[str, dict[str, tuple[list[float], list[float]]]] = {}
 
-    def declare(self, topic: str, k: int) -> slice:
-        """Reserve ``k`` columns of every tick's row for ``topic``; returns its slice."""
+    @property
+    def width(self) -> int:
+        """Columns of one tick's row (the sum of the declared widths)."""
+        return self._width
+
+    def declare(self, topic: str, k: int, *, sparse: bool = False) -> slice:
+        """Reserve ``k`` columns of every tick's row for ``topic``; returns its slice.
+
+        Topics are laid out in the order they are declared. A ``sparse``
+        topic, for a signal that exists at most ticks but not all (a sensor
+        before its first sample), takes one more column in front of its
+        values: the writer puts 1.0 there on ticks where the topic has a
+        sample and 0.0 elsewhere, and only the ticks with 1.0 are kept.
+        """
         if self._rows is not None:
             raise InputError(
                 f"TickRecorder.declare({topic!r}): declare topics before the first tick"
             )
         if topic in self._layout:
             raise InputError(f"TickRecorder.declare: topic {topic!r} declared twice")
-        sl = slice(self._width, self._width + int(k))
+        start = self._width + (1 if sparse else 0)
+        sl = slice(start, start + int(k))
         self._layout[topic] = sl
-        self._width += int(k)
+        self._width = sl.stop
+        if sparse:
+            self._sparse.add(topic)
         return sl
 
     def begin_tick(self, t_s: float) -> np.ndarray:
@@ -77,6 +95,18 @@ class TickRecorder:
         self._t[topic][i] = t_s
         self._n[topic] = i + 1
 
+    def add_scalars(self, prefix: str, t_s: float, values: dict[str, float]) -> None:
+        """Record each named scalar of ``values`` as topic ``prefix + name`` (one sample each)."""
+        store = self._scalars.get(prefix)
+        if store is None:
+            store = self._scalars[prefix] = {}
+        for name, value in values.items():
+            series = store.get(name)
+            if series is None:
+                series = store[name] = ([], [])
+            series[0].append(t_s)
+            series[1].append(value)
+
     def add_text(self, topic: str, t_s: float, text: str, *, only_changes: bool = True) -> None:
         """Record a text sample; by default only when it differs from the last one."""
         ts, vs = self._text.setdefault(topic, ([], []))
@@ -92,10 +122,18 @@ class TickRecorder:
         if self._rows is not None and n > 0:
             t = self._tick_t[:n].copy()
             for topic, sl in self._layout.items():
-                trial.set_series(topic, t, self._rows[:n, sl].copy())
+                values = self._rows[:n, sl]
+                if topic in self._sparse:
+                    keep = self._rows[:n, sl.start - 1] == 1.0
+                    trial.set_series(topic, t[keep], values[keep])
+                else:
+                    trial.set_series(topic, t, values.copy())
         for topic, buf in self._buf.items():
             k = self._n[topic]
             trial.set_series(topic, self._t[topic][:k].copy(), buf[:k].copy())
+        for prefix, store in self._scalars.items():
+            for name, (ts, vs) in store.items():
+                trial.set_series(prefix + name, np.asarray(ts), np.asarray(vs, dtype=float))
         for topic, (ts, vs) in self._text.items():
             if vs:
                 trial.set_series(topic, np.asarray(ts), list(vs))

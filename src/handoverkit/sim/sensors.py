@@ -121,6 +121,11 @@ class SampledSensor:
     _noise: np.ndarray = field(init=False)
     _drift: np.ndarray = field(init=False)
     _period_s: float = field(init=False)
+    _offsets: np.ndarray = field(init=False)
+    _k: int = field(default=0, init=False)
+
+    NOISE_BLOCK = 512
+    """Noise is drawn this many samples at a time (one generator call instead of one per sample)."""
 
     def __post_init__(self) -> None:
         p = self.params
@@ -131,8 +136,13 @@ class SampledSensor:
         self._bias = _vec("bias", p.bias, self.dim) + bias_std * self.rng.standard_normal(self.dim)
         self._drift = _vec("drift_per_s", p.drift_per_s, self.dim)
         self._period_s = 1.0 / p.rate_hz
+        self._latency_s = float(p.latency_s)
+        self._dropout_prob = float(p.dropout_prob)
+        self._nan_prob = float(p.nan_prob)
         self._has_noise = bool(self._noise.any())
         self._has_drift = bool(self._drift.any())
+        self._offsets = self._bias[None, :]
+        self._k = 1  # the first sample draws the first block
 
     @property
     def bias(self) -> np.ndarray:
@@ -145,6 +155,7 @@ class SampledSensor:
         self._latest = None
         self._latest_stamp_s = float("nan")
         self._next_sample_s = t_s
+        self._k = len(self._offsets)  # the next sample draws a fresh block
 
     def due(self, t_s: float) -> bool:
         """Whether a sample is taken at ``t_s`` (so the caller can skip building the value)."""
@@ -152,24 +163,33 @@ class SampledSensor:
 
     def push(self, t_s: float, value: np.ndarray) -> None:
         """Offer the true value at time ``t_s``; a sample is taken when due."""
-        if t_s + 1e-9 < self._next_sample_s:
+        nxt = self._next_sample_s
+        if t_s + 1e-9 < nxt:
             return
         # Keep the sampling grid: the next sample is one period after this one.
         period = self._period_s
-        self._next_sample_s += period * max(
-            1.0, math.floor((t_s - self._next_sample_s) / period + 1e-9) + 1.0
-        )
-        p = self.params
-        if p.dropout_prob and self.rng.random() < p.dropout_prob:
+        k = math.floor((t_s - nxt) / period + 1e-9) + 1.0
+        self._next_sample_s = nxt + period * (k if k > 1.0 else 1.0)
+        if self._dropout_prob and self.rng.random() < self._dropout_prob:
             return
-        sample = value + self._bias
+        i = self._k
+        if i == len(self._offsets):
+            self._refill()
+            i = 0
+        sample = value + self._offsets[i]
+        self._k = i + 1
         if self._has_drift:
             sample += self._drift * t_s
-        if self._has_noise:
-            sample += self._noise * self.rng.standard_normal(self.dim)
-        if p.nan_prob and self.rng.random() < p.nan_prob:
+        if self._nan_prob and self.rng.random() < self._nan_prob:
             sample = np.full(self.dim, np.nan)
-        self._queue.append((t_s + p.latency_s, t_s, sample))
+        self._queue.append((t_s + self._latency_s, t_s, sample))
+
+    def _refill(self) -> None:
+        """Draw the next block of bias-plus-noise offsets (the bias alone without noise)."""
+        if self._has_noise:
+            draws = self.rng.standard_normal((self.NOISE_BLOCK, self.dim))
+            self._offsets = self._bias + self._noise * draws
+        self._k = 0
 
     def read(self, t_s: float) -> tuple[np.ndarray | None, float]:
         """Return the newest sample delivered by ``t_s`` and its sampling stamp.

@@ -28,6 +28,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from handoverkit import jit
 from handoverkit.mechanics import GRAVITY
 from handoverkit.party import Command, Observation, Party, Role, TrackedPose
 from handoverkit.sim.scene import Scene
@@ -188,6 +189,7 @@ class World:
         self.robot.reset(self._robot_obs(float(d.time), ()))
         self.human.reset(self._human_obs(float(d.time), ()))
 
+        jit.warm_up()  # compile or load the kernels before the clock starts
         end_reason = "timeout"
         t_end_pending: float | None = None
         alone_since: float | None = None
@@ -230,7 +232,7 @@ class World:
 
             tau = sc.apply_robot_command(cmd_r)
             sc.apply_human_command(cmd_h)
-            self._record(rec, t, contacts, obs_r, cmd_r, obs_h, cmd_h, tau, step_us, rname, hname)
+            self._record(rec, t, contacts, obs_r, cmd_r, obs_h, cmd_h, tau, step_us)
 
             mujoco.mj_step2(m, d)
             t = float(d.time)
@@ -278,6 +280,7 @@ class World:
             end_reason=end_reason,
             wall_time_s=wall,
             sim_time_s=sim_time,
+            compiled_kernels=jit.ENABLED,
             dt_s=dt,
             giver_last_contact_s=giver_touch_last,
             object_mass_kg=sc.object_spec.mass_kg,
@@ -346,34 +349,44 @@ class World:
         trial.set_series("/truth/giver/object_in_hand", t, in_hand)
 
     def _declare(self, rec: Any, rname: str, hname: str) -> None:
-        """Reserve the columns of every topic written at every tick."""
+        """Reserve the columns of every topic written at every tick.
+
+        The order here is the order in which :meth:`_record` writes one
+        tick's values; a mismatch raises at the first tick.
+        """
         n_j = self.scene.arm.n_joints
-        widths = {
-            "/truth/object/pose": 7,
-            _RAW_OBJECT_QVEL: 6,
-            f"/truth/{rname}/wrench": 6,
-            f"/truth/{rname}/contact": 1,
-            f"/truth/{hname}/wrench": 6,
-            f"/truth/{hname}/contact": 1,
-            "/truth/ground/contact": 1,
-            "/truth/collision": 1,
-            f"/{rname}/joint/position": n_j,
-            f"/{rname}/joint/effort": n_j,
-            f"/{rname}/step_us": 1,
-        }
+        widths = [
+            ("/truth/object/pose", 7),
+            (_RAW_OBJECT_QVEL, 6),
+            (f"/truth/{rname}/wrench", 6),
+            (f"/truth/{rname}/contact", 1),
+            (f"/truth/{hname}/wrench", 6),
+            (f"/truth/{hname}/contact", 1),
+            ("/truth/ground/contact", 1),
+            ("/truth/collision", 1),
+        ]
         for role in (rname, hname):
-            widths.update(
-                {
-                    f"/{role}/ee/pose": 7,
-                    f"/{role}/ee/twist": 6,
-                    f"/{role}/grip/force_cmd": 1,
-                    f"/{role}/grip/force": 1,
-                    f"/{role}/grip/width": 1,
-                    f"/{role}/cmd/pose": 7,
-                    f"/{role}/cmd/twist": 6,
-                }
-            )
-        self._sl = {topic: rec.declare(topic, k) for topic, k in widths.items()}
+            widths += [
+                (f"/{role}/ee/pose", 7),
+                (f"/{role}/ee/twist", 6),
+                (f"/{role}/grip/force_cmd", 1),
+                (f"/{role}/grip/force", 1),
+                (f"/{role}/grip/width", 1),
+                (f"/{role}/cmd/pose", 7),
+                (f"/{role}/cmd/twist", 6),
+            ]
+        widths += [
+            (f"/{rname}/joint/position", n_j),
+            (f"/{rname}/joint/effort", n_j),
+            (f"/{rname}/step_us", 1),
+        ]
+        for topic, k in widths:
+            rec.declare(topic, k)
+        rec.declare(f"/{rname}/ft/wrench", 6, sparse=True)  # from the first delivered sample
+        self._ft_absent = [0.0] + [math.nan] * 6
+        self._signal_prefix = {"robot": f"/{rname}/signal/", "human": f"/{hname}/signal/"}
+        self._phase_topic = {"robot": f"/{rname}/phase", "human": f"/{hname}/phase"}
+        self._phase_last = {"robot": None, "human": None}
 
     def _record(
         self,
@@ -386,48 +399,57 @@ class World:
         cmd_h: Command,
         tau: np.ndarray,
         step_us: float,
-        rname: str,
-        hname: str,
     ) -> None:
+        """Write one tick: a flat list in :meth:`_declare`'s order, one row assignment."""
         sc = self.scene
-        sl = self._sl
-        row = rec.begin_tick(t)
-        # Ground truth (for scoring only).
-        # Raw state only; twist, acceleration and the object in the giver's hand
-        # are derived for all ticks at once when the trial ends (_derive_truth).
         d = sc.data
-        pose = sl["/truth/object/pose"]
-        row[pose.start : pose.start + 3] = d.xipos[sc.object_body]
-        row[pose.start + 3 : pose.stop] = d.xquat[sc.object_body]
-        row[sl[_RAW_OBJECT_QVEL]] = d.qvel[sc.object_vadr : sc.object_vadr + 6]
-        for party, role in (("robot", rname), ("human", hname)):
-            row[sl[f"/truth/{role}/wrench"]] = contacts.wrench_on_object[party]
-            row[sl[f"/truth/{role}/contact"]] = float(contacts.touching[party])
-        row[sl["/truth/ground/contact"]] = float(contacts.object_on_environment)
-        row[sl["/truth/collision"]] = float(contacts.parties_collide)
+        b = sc.object_body
+        va = sc.object_vadr
+        # Ground truth (for scoring only). Raw state only; twist, acceleration
+        # and the object in the giver's hand are derived for all ticks at once
+        # when the trial ends (_derive_truth).
+        v = d.xipos[b].tolist()
+        v += d.xquat[b].tolist()
+        v += d.qvel[va : va + 6].tolist()
+        wrench = contacts.wrench_on_object
+        touching = contacts.touching
+        v += wrench["robot"].tolist()
+        v.append(1.0 if touching["robot"] else 0.0)
+        v += wrench["human"].tolist()
+        v.append(1.0 if touching["human"] else 0.0)
+        v.append(1.0 if contacts.object_on_environment else 0.0)
+        v.append(1.0 if contacts.parties_collide else 0.0)
         # What each party sensed and commanded.
-        for role, obs, cmd in ((rname, obs_r, cmd_r), (hname, obs_h, cmd_h)):
-            pose = sl[f"/{role}/ee/pose"]
-            row[pose.start : pose.start + 3] = obs.p_world_ee
-            row[pose.start + 3 : pose.stop] = obs.q_world_ee
-            row[sl[f"/{role}/ee/twist"]] = obs.twist_world_ee
-            row[sl[f"/{role}/grip/force_cmd"]] = cmd.grip_force_N
+        for party, obs, cmd in (("robot", obs_r, cmd_r), ("human", obs_h, cmd_h)):
+            v += obs.p_world_ee.tolist()
+            v += obs.q_world_ee.tolist()
+            v += obs.twist_world_ee.tolist()
+            v.append(cmd.grip_force_N)
             fn = obs.finger_normal_N
-            if fn is not None:
-                row[sl[f"/{role}/grip/force"]] = 0.5 * (fn[0] + fn[1])
-            row[sl[f"/{role}/grip/width"]] = obs.gripper_width_m
-            cp = sl[f"/{role}/cmd/pose"]
-            row[cp.start : cp.start + 3] = cmd.p_world_target
-            row[cp.start + 3 : cp.stop] = cmd.q_world_target
-            row[sl[f"/{role}/cmd/twist"]] = cmd.twist_target
-            rec.add_text(f"/{role}/phase", t, cmd.phase or "-")
-            for name, value in cmd.signals.items():
-                rec.add(f"/{role}/signal/{name}", t, value)
-        if obs_r.wrench_ft is not None:
-            rec.add(f"/{rname}/ft/wrench", t, obs_r.wrench_ft)
-        row[sl[f"/{rname}/joint/position"]] = sc.arm.q()
-        row[sl[f"/{rname}/joint/effort"]] = tau
-        row[sl[f"/{rname}/step_us"]] = step_us
+            v.append(math.nan if fn is None else 0.5 * float(fn[0] + fn[1]))
+            v.append(obs.gripper_width_m)
+            v += cmd.p_world_target.tolist()
+            v += cmd.q_world_target.tolist()
+            v += cmd.twist_target.tolist()
+            phase = cmd.phase or "-"
+            if phase != self._phase_last[party]:
+                self._phase_last[party] = phase
+                rec.add_text(self._phase_topic[party], t, phase)
+            if cmd.signals:
+                rec.add_scalars(self._signal_prefix[party], t, cmd.signals)
+        v += sc.arm.q().tolist()
+        v += tau.tolist()
+        v.append(step_us)
+        w = obs_r.wrench_ft
+        if w is None:
+            v += self._ft_absent
+        else:
+            v.append(1.0)  # the sparse topic's presence column
+            v += w.tolist()
+        row = rec.begin_tick(t)
+        if len(v) != row.shape[0]:
+            raise RuntimeError(f"World._record: wrote {len(v)} values, declared {row.shape[0]}")
+        row[:] = v
 
 
 def _progress(enabled: bool, total_s: float) -> Any:

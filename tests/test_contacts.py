@@ -1,13 +1,29 @@
-"""The contact bookkeeping against MuJoCo's own contact forces and Newton's laws."""
+"""The contact bookkeeping against MuJoCo's own contact forces and Newton's laws.
+
+The compiled kernel is checked against the reference loop (``compiled=False``)
+for exact equality: a trial is chaotic, so a last-bit difference in a pad
+force would change its outcome.
+"""
+
+import math
 
 import mujoco
 import numpy as np
 import pytest
 
-from handoverkit.sim.contacts import ContactMonitor, PartyGeoms, subtree_geoms
+from handoverkit import jit
+from handoverkit.human.profiles import sample_human
+from handoverkit.objects import get_object
+from handoverkit.party import Command, Role
+from handoverkit.scenario import ScenarioConfig
+from handoverkit.sim import contacts
+from handoverkit.sim.contacts import ContactMonitor, ContactState, PartyGeoms, subtree_geoms
+from handoverkit.sim.scene import build_scene
+
+needs_numba = pytest.mark.skipif(not jit.ENABLED, reason=jit.REASON)
 
 
-def _scene(cone: int):
+def _scene(cone: int, condim: int = 4):
     """A 1 kg box squeezed between two 'pads' of a hovering 'hand', over a floor."""
     s = mujoco.MjSpec()
     s.option.cone = cone
@@ -24,7 +40,7 @@ def _scene(cone: int):
             type=mujoco.mjtGeom.mjGEOM_BOX,
             size=[0.02, 0.01, 0.02],
             friction=[1.0, 0.005, 0.0001],
-            condim=4,
+            condim=condim,
             mass=0.05,
         )
         s.add_actuator(name=f"m_{side}", target=f"{side}_slide", trntype=mujoco.mjtTrn.mjTRN_JOINT)
@@ -36,7 +52,7 @@ def _scene(cone: int):
         size=[0.03, 0.05, 0.03],
         mass=1.0,
         friction=[1.0, 0.005, 0.0001],
-        condim=4,
+        condim=condim,
     )
     m = s.compile()
     d = mujoco.MjData(m)
@@ -79,3 +95,288 @@ def test_matches_mj_contact_force_and_flags_the_floor():
         mujoco.mj_contactForce(m, d, i, f)
         total += d.contact.frame[i].reshape(3, 3).T @ f[:3]
     assert np.allclose(total, [0, 0, 9.81], atol=0.05)
+
+
+# -- the compiled kernel against the reference ------------------------------
+
+
+def _assert_same(got: ContactState, ref: ContactState) -> None:
+    """Bitwise equal fields, same keys, same types."""
+    assert got.touching == ref.touching
+    assert all(type(v) is bool for v in got.touching.values())
+    assert type(got.object_on_environment) is bool and type(got.parties_collide) is bool
+    assert got.object_on_environment == ref.object_on_environment
+    assert got.parties_collide == ref.parties_collide
+    for name in ("wrench_on_object", "pad_normal_N", "pad_tangential_N"):
+        a, b = getattr(got, name), getattr(ref, name)
+        assert list(a) == list(b), name
+        for party in a:
+            assert a[party].dtype == b[party].dtype and a[party].shape == b[party].shape
+            np.testing.assert_array_equal(a[party], b[party], err_msg=f"{name}[{party}]")
+
+
+def _pair(m, body, parties):
+    return (
+        ContactMonitor(m, body, parties, compiled=True),
+        ContactMonitor(m, body, parties, compiled=False),
+    )
+
+
+def _box_parties(m, swapped_pads: bool = False):
+    left, right = m.geom("pad_left").id, m.geom("pad_right").id
+    return [
+        PartyGeoms("a", frozenset({left}), (right,) if swapped_pads else (left,)),
+        PartyGeoms("b", frozenset({right}), (left,) if swapped_pads else (right,)),
+    ]
+
+
+@needs_numba
+def test_kernel_matches_reference_at_every_step_of_a_handover_scene():
+    """The robot holds the bottle, the human grasps it, the robot then the human let go: a drop."""
+    cfg = ScenarioConfig()
+    obj = get_object(cfg.object)
+    hp = sample_human(cfg.human_profile, np.random.default_rng(0), Role.RECEIVER)
+    sc = build_scene(cfg, obj, hp)
+    m, d, b = sc.model, sc.data, sc.object_body
+    fast, ref = _pair(m, b, sc.contacts.parties)
+    assert fast._compiled and not ref._compiled
+    p_r, q_r = sc.arm.tcp_pose()
+    p_h, q_h = sc.human_body.pose()
+    ff = np.array([0.0, 0.0, obj.mass_kg * 9.81, 0.0, 0.0, 0.0])
+    k_r = np.array([600.0] * 3 + [30.0] * 3)
+    seen = {"robot": 0, "both": 0, "human": 0, "floor": 0, "ncon1": 0}
+    for k in range(1250):
+        mujoco.mj_step1(m, d)
+        target = d.xpos[b] + d.xmat[b].reshape(3, 3) @ obj.grasp_offset(False)
+        s = min(1.0, k / 300)
+        robot_grip = 25.0 if k < 550 else 0.0
+        human_grip = 10.0 if 350 < k < 700 else 0.0
+        sc.apply_robot_command(
+            Command(p_r, q_r, stiffness=k_r, wrench_ff=ff, grip_force_N=robot_grip)
+        )
+        sc.apply_human_command(
+            Command(
+                (1 - s) * p_h + s * target,
+                q_h,
+                stiffness=hp.hand.stiffness,
+                grip_force_N=human_grip,
+            )
+        )
+        mujoco.mj_step2(m, d)
+        got, want = fast.update(d), ref.update(d)
+        _assert_same(got, want)
+        r, h = want.touching["robot"], want.touching["human"]
+        seen["robot"] += r and not h
+        seen["both"] += r and h
+        seen["human"] += h and not r
+        seen["floor"] += want.object_on_environment
+        seen["ncon1"] += d.ncon == 1
+    # Every phase happened (robot alone, both, human alone, on the floor).
+    assert min(seen["robot"], seen["both"], seen["human"], seen["floor"]) > 20, seen
+    assert seen["ncon1"] > 0  # one contact: contiguous views, the kernel's second layout
+    assert not fast._views_move  # the views of data.contact stayed put all along
+
+
+@needs_numba
+@pytest.mark.parametrize("condim", [1, 3, 4, 6])
+def test_kernel_matches_reference_for_every_condim(condim):
+    m, d = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC, condim)
+    fast, ref = _pair(m, m.body("box").id, _box_parties(m))
+    touched = 0
+    for _ in range(300):
+        mujoco.mj_step(m, d)
+        got, want = fast.update(d), ref.update(d)
+        _assert_same(got, want)
+        touched += want.touching["a"] and want.touching["b"]
+    assert touched > (20 if condim == 1 else 250)  # without friction it slips out
+    if condim > 1:  # friction carries the weight
+        total = want.wrench_on_object["a"] + want.wrench_on_object["b"]
+        assert abs(total[2] - 9.81) < 0.2
+
+
+@needs_numba
+def test_kernel_matches_reference_with_no_contacts_then_the_floor_then_a_collision():
+    m, d = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    fast, ref = _pair(m, m.body("box").id, _box_parties(m))
+    for _ in range(100):
+        mujoco.mj_step(m, d)
+    _assert_same(fast.update(d), ref.update(d))
+    assert fast.update(d).touching == {"a": True, "b": True}
+    # No contacts at all: the box lifted away, the pads opened; the kernel's
+    # buffers must be cleared, not left at the last grasp.
+    d.qpos[m.jnt_qposadr[m.body("box").jntadr[0]] + 2] = 3.0
+    d.qpos[:2] = -0.05
+    mujoco.mj_forward(m, d)
+    assert d.ncon == 0
+    got = fast.update(d)
+    _assert_same(got, ref.update(d))
+    assert not any(got.touching.values()) and not np.any(got.wrench_on_object["a"])
+    # The box falls onto the floor, the pads held open above it.
+    d.qpos[m.jnt_qposadr[m.body("box").jntadr[0]] + 2] = 0.2
+    d.ctrl[:] = 0.0
+    for _ in range(300):
+        mujoco.mj_step(m, d)
+        _assert_same(fast.update(d), ref.update(d))
+    assert fast.update(d).object_on_environment
+    # The two parties' pads squeezed onto each other, nothing between them.
+    d.qpos[:2] = 0.05  # faces touching
+    d.qvel[:2] = 0.0
+    d.ctrl[:] = 1.0
+    collided = 0
+    for _ in range(300):
+        mujoco.mj_step(m, d)
+        got, want = fast.update(d), ref.update(d)
+        _assert_same(got, want)
+        collided += want.parties_collide
+    assert collided > 100 and not got.touching["a"]
+
+
+@needs_numba
+def test_kernel_matches_reference_on_random_contacts():
+    """Random geom pairs, dims, frames, positions, forces and efc addresses (some past the end)."""
+    rng = np.random.default_rng(0)
+    m, d = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    box = m.body("box").id
+    for _ in range(200):
+        mujoco.mj_step(m, d)
+    assert d.ncon >= 4 and d.nefc >= 8
+    ncon0, nefc = d.ncon, d.nefc
+    fast, ref = _pair(m, box, _box_parties(m))
+    truncated = 0
+    for _ in range(300):
+        d.ncon = int(rng.integers(1, ncon0 + 1))  # one contact gives contiguous views
+        c = d.contact
+        c.geom[:] = rng.integers(-1, m.ngeom, size=c.geom.shape)  # -1: a flex
+        c.dim[:] = rng.choice([1, 3, 4, 6], size=d.ncon)
+        c.efc_address[:] = rng.integers(-1, nefc, size=d.ncon)
+        c.frame[:] = rng.normal(size=c.frame.shape)
+        c.pos[:] = rng.normal(size=c.pos.shape)
+        d.efc_force[:] = rng.normal(scale=10.0, size=nefc)
+        want = ref.update(d)
+        _assert_same(fast.update(d), want)
+        # The kernel itself, its efc_force followed by other memory: a contact
+        # whose rows run past the end reads zeros, as the reference's slice does.
+        beyond = np.full(nefc + 6, 1e6)
+        beyond[:nefc] = d.efc_force
+        out = np.zeros_like(fast._out)
+        args = (beyond[:nefc], c.geom, c.frame, c.pos, c.dim, c.efc_address, d.xipos, box)
+        contacts._classify(*args, fast._table, out, fast._n_pad, 0.5)
+        np.testing.assert_array_equal(
+            out[:12], np.r_[want.wrench_on_object["a"], want.wrench_on_object["b"]]
+        )
+        truncated += bool(np.any((c.efc_address >= 0) & (c.efc_address + c.dim > nefc)))
+    assert truncated > 50
+
+
+@needs_numba
+def test_pad_tangential_norm_is_the_references_pow_to_the_last_bit():
+    """``x ** 0.5`` (libm pow) and an exactly rounded sqrt differ in the last bit (~0.1 % of x)."""
+    rng = np.random.default_rng(0)
+    ab = rng.uniform(0.1, 10.0, size=(20000, 2))
+    pick = [(a, b) for a, b in ab.tolist() if (a * a + b * b) ** 0.5 != math.sqrt(a * a + b * b)]
+    assert len(pick) >= 3
+    m, d = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    for _ in range(200):
+        mujoco.mj_step(m, d)
+    fast, ref = _pair(m, m.body("box").id, _box_parties(m))
+    d.ncon = 1
+    c = d.contact
+    c.geom[0] = m.geom("pad_left").id, m.geom("box").id
+    c.dim[0], c.efc_address[0] = 3, 0
+    c.frame[0] = [1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]  # tangents along x and y
+    for a, b in pick[:3]:
+        d.efc_force[:3] = 0.0, a, b
+        got = fast.update(d)
+        _assert_same(got, ref.update(d))
+        assert got.pad_tangential_N["a"][0] == (a * a + b * b) ** 0.5
+
+
+@needs_numba
+def test_pads_listed_by_another_party_keep_the_reference_loop():
+    m, d = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    for _ in range(200):
+        mujoco.mj_step(m, d)
+    fast, ref = _pair(m, m.body("box").id, _box_parties(m, swapped_pads=True))
+    assert not fast._compiled
+    _assert_same(fast.update(d), ref.update(d))
+
+
+@needs_numba
+def test_compiled_state_is_one_object_updated_in_place():
+    m, d = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    fast, ref = _pair(m, m.body("box").id, _box_parties(m))
+    mujoco.mj_step(m, d)
+    first = fast.update(d)
+    f0 = first.pad_normal_N["a"].copy()
+    for _ in range(50):
+        mujoco.mj_step(m, d)
+    again = fast.update(d)
+    assert again is first and again.wrench_on_object["a"] is first.wrench_on_object["a"]
+    assert not np.array_equal(f0, again.pad_normal_N["a"])  # updated, not stale
+    assert ref.update(d) is not ref.update(d)  # the reference builds a new one each time
+
+
+@needs_numba
+def test_warm_up_compiles_every_layout_the_scenes_use():
+    jit.warm_up()
+    n = len(contacts._classify.signatures)
+    m, d = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    fast = ContactMonitor(m, m.body("box").id, _box_parties(m), compiled=True)
+    ncons = set()
+    for _ in range(200):
+        mujoco.mj_step(m, d)
+        fast.update(d)
+        ncons.add(d.ncon)
+    d.ncon = 1
+    fast.update(d)
+    assert {1} < ncons | {1} and len(contacts._classify.signatures) == n
+
+
+@needs_numba
+def test_data_of_another_model_runs_the_reference_and_its_error():
+    m, _ = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    fast, ref = _pair(m, m.body("box").id, _box_parties(m))
+    cfg = ScenarioConfig()
+    hp = sample_human(cfg.human_profile, np.random.default_rng(0), Role.RECEIVER)
+    other = build_scene(cfg, get_object(cfg.object), hp).data  # more geoms, in contact
+    assert other.ncon > 0
+    for mon in (ref, fast):
+        with pytest.raises(IndexError):
+            mon.update(other)
+
+
+@needs_numba
+def test_one_monitor_follows_each_data_it_is_given():
+    """Two data of the same model, in different states, updated alternately."""
+    m, d1 = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    _, d2 = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    fast, ref = _pair(m, m.body("box").id, _box_parties(m))
+    d2.ctrl[:] = 10.0
+    d2.qpos[2] += 0.01  # box 1 cm higher: another lever arm about its CoM
+    for _ in range(100):
+        mujoco.mj_step(m, d1)
+        mujoco.mj_step(m, d2)
+        for d in (d1, d2):
+            _assert_same(fast.update(d), ref.update(d))
+    assert not np.allclose(ref.update(d1).pad_normal_N["a"], ref.update(d2).pad_normal_N["a"])
+    assert not fast._views_move
+
+
+@needs_numba
+def test_views_that_moved_are_fetched_every_time():
+    """Should MuJoCo ever move its contacts, the monitor notices and stops reusing views."""
+    m, d1 = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    _, d2 = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    fast, ref = _pair(m, m.body("box").id, _box_parties(m))
+    for _ in range(50):
+        mujoco.mj_step(m, d1)
+        mujoco.mj_step(m, d2)
+    fast.update(d1)
+    assert not fast._views_move
+    fast._views(d2, d2.ncon)  # as if d1's contacts now started where d2's do
+    fast._views(d1, d1.ncon)
+    assert fast._views_move
+    for _ in range(100):
+        mujoco.mj_step(m, d1)
+        _assert_same(fast.update(d1), ref.update(d1))
+        assert fast._ncon == -1

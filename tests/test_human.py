@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from handoverkit.errors import ConfigError
+from handoverkit.errors import ConfigError, InputError
 from handoverkit.human import (
     HUMAN_PROFILES,
     Q_WORLD_HUMAN_HAND,
@@ -28,6 +28,7 @@ from handoverkit.motion.minimum_jerk import minimum_jerk
 from handoverkit.objects import add_object, get_object
 from handoverkit.party import Command, Observation, Party, Role, TrackedPose
 from handoverkit.sim.contacts import ContactMonitor, PartyGeoms
+from handoverkit.spatial import quat_from_axis_angle, quat_mul
 
 Q_H = np.array(Q_WORLD_HUMAN_HAND)
 Q_ROBOT_LIKE = np.array([math.sqrt(0.5), 0.0, math.sqrt(0.5), 0.0])  # approach +x
@@ -250,6 +251,161 @@ def test_hand_params_validation() -> None:
         HumanHandParams(pad_kd_Ns_per_m=100.0)
     with pytest.raises(ConfigError, match="max_grip_force_N"):
         HumanHandParams(max_grip_force_N=-1.0)
+
+
+# --------------------------------------------------------------------------- compiled kernel
+
+
+def _twin_bodies(hp: HumanHandParams) -> tuple:
+    """One hand, two runtimes on the same data: the numpy reference and the kernel."""
+    pytest.importorskip("numba")
+    spec = _spec()
+    h = add_human_hand(spec, pos=(1.0, 0.0, 1.0), params=hp)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    ref = HumanBody(model, data, h, hp, compiled=False)
+    ker = HumanBody(model, data, h, hp, compiled=True)
+    mujoco.mj_forward(model, data)
+    return model, data, ref, ker
+
+
+def _outputs(body: HumanBody) -> np.ndarray:
+    d = body.data
+    return np.r_[
+        d.xfrc_applied[body.body_id], d.ctrl[body._act], body.last_wrench, body.closing, body._q_ref
+    ]
+
+
+def _scripted_commands(hp: HumanHandParams, p0: np.ndarray):
+    """Yield (tick, command) for a sequence that visits every branch of the arm and grip law."""
+    rng = np.random.default_rng(0)
+    k1 = hp.stiffness
+    k2 = np.array([250.0, 300.0, 350.0, 6.0, 0.0, 15.0])  # changes mid-way; no torque about y
+    d_explicit = np.array([20.0, 15.0, 10.0, 0.3, 0.2, 0.1])
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    reused = Command(p_world_target=p0.copy(), q_world_target=Q_H.copy(), stiffness=k1.copy())
+    # Grip until tick: open, close (to the closed reference), above the maximum, open
+    # (to the open reference), negative, an int, NaN, close.
+    grips = [(100, 0.0), (400, 5.0), (500, 60.0), (650, 0.0), (700, -3.0), (740, 8)]
+    grips += [(760, math.nan), (800, 12.0)]
+    for i in range(800):
+        grip = next(g for end, g in grips if i < end)
+        p_t, v_t, _ = minimum_jerk(p0, p0 + np.array([-0.2, 0.05, 0.1]), 0.4, i * 1e-3)
+        angle = 3.0 * min(i / 400.0, 1.0)  # up to 3 rad: errors past pi/2 and near pi
+        q_t = quat_mul(quat_from_axis_angle(angle * axis), Q_H)
+        if 200 <= i < 300:  # one command object, its arrays changed in place
+            reused.p_world_target[:] = p_t
+            reused.q_world_target[:] = q_t
+            reused.grip_force_N = grip
+            yield i, reused
+            continue
+        if i % 97 == 0:
+            q_t = None  # filled in by the caller: the hand's own orientation (zero error)
+        elif i % 89 == 0:
+            q_t = -q_t  # the same rotation, other sign: the short-way flip
+        yield (
+            i,
+            Command(
+                p_world_target=p_t,
+                q_world_target=q_t,
+                twist_target=np.r_[v_t, 0.2 * rng.standard_normal(3)],
+                stiffness=k1 if i < 300 else k2,
+                damping=d_explicit if 740 <= i < 770 else None,
+                wrench_ff=rng.standard_normal(6),
+                grip_force_N=grip,
+            ),
+        )
+
+
+def test_apply_kernel_matches_numpy_reference_at_every_tick() -> None:
+    hp = HumanHandParams(closing_speed_mps=1.0)  # pads reach both references in the script
+    model, data, ref, ker = _twin_bodies(hp)
+
+    def no_fallback(command: Command) -> None:
+        raise AssertionError("the kernel path fell back to the reference for a plain command")
+
+    ker._apply_reference = no_fallback  # every command here is float arrays: kernel only
+    p0, _ = ref.pose()
+    closed = opened = flips = 0
+    q_refs = []
+    for i, cmd in _scripted_commands(hp, p0):
+        if cmd.q_world_target is None:
+            cmd.q_world_target = data.xquat[ref.body_id].copy()
+        ref.apply(cmd)
+        out_ref = _outputs(ref)
+        data.xfrc_applied[:] = 0.0
+        data.ctrl[:] = 0.0
+        ker.apply(cmd)
+        np.testing.assert_allclose(_outputs(ker), out_ref, rtol=1e-10, atol=1e-12, err_msg=str(i))
+        closed += ref.closing
+        opened += not ref.closing
+        flips += float(cmd.q_world_target @ data.xquat[ref.body_id]) < 0.0
+        q_refs.append(ref._q_ref)
+        mujoco.mj_step(model, data)
+    # The sequence did exercise both grip states, both saturated references, the
+    # short-way flip and a rotating, moving hand.
+    assert closed > 300 and opened > 200 and flips > 0
+    assert min(q_refs) == ref._closed_ref and q_refs[699] == 0.5 * hp.max_aperture_m
+    assert np.linalg.norm(ref.twist()[3:]) > 0.1 and np.all(np.isfinite(data.qpos))
+
+
+def test_apply_kernel_handles_other_inputs_and_errors_like_the_reference() -> None:
+    hp = HumanHandParams()
+    _, data, ref, ker = _twin_bodies(hp)
+    p0, _ = ref.pose()
+    k = hp.stiffness
+    read_only = Q_H.copy()
+    read_only.flags.writeable = False
+    strided = np.repeat(p0 + 0.01, 2)[::2]
+    cases = [
+        dict(p_world_target=list(p0 + 0.01), q_world_target=tuple(Q_H), stiffness=list(k)),
+        dict(p_world_target=strided, q_world_target=read_only, stiffness=k),
+        dict(p_world_target=(p0 + 0.01).astype(np.float32), q_world_target=Q_H, stiffness=k),
+        dict(p_world_target=p0, q_world_target=Q_H, stiffness=np.full(6, np.nan)),
+        dict(p_world_target=p0, q_world_target=Q_H, stiffness=k, grip_force_N=np.float32(3.0)),
+    ]
+    for kw in cases:
+        cmd = Command(**kw)
+        ref.apply(cmd)
+        out_ref = _outputs(ref)
+        ker.apply(cmd)
+        np.testing.assert_allclose(_outputs(ker), out_ref, rtol=1e-10, atol=1e-12, err_msg=str(kw))
+    # A bad orientation target: the same error, nothing written, on both paths.
+    for q_bad in ([2.0, 0.0, 0.0, 0.0], [math.nan, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0]):
+        cmd = Command(p_world_target=p0, q_world_target=np.array(q_bad), stiffness=k)
+        data.xfrc_applied[:] = 7.0
+        messages = []
+        for body in (ref, ker):
+            with pytest.raises(InputError) as err:
+                body.apply(cmd)
+            messages.append(str(err.value))
+            assert np.all(data.xfrc_applied == 7.0)
+        assert messages[0] == messages[1] and "q_target" in messages[0]
+
+
+def test_twist_kernel_matches_reference_and_state_readers_return_copies() -> None:
+    hp = HumanHandParams()
+    model, data, ref, ker = _twin_bodies(hp)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        q = rng.standard_normal(4)
+        data.qpos[ref._qadr + 3 : ref._qadr + 7] = q / np.linalg.norm(q)
+        data.qvel[:] = rng.standard_normal(model.nv)
+        mujoco.mj_kinematics(model, data)
+        tw = ker.twist()
+        np.testing.assert_allclose(tw, ref.twist(), rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(tw[:3], data.qvel[ref._vadr : ref._vadr + 3])
+        R = data.xmat[ref.body_id].reshape(3, 3)
+        np.testing.assert_allclose(R.T @ tw[3:], data.qvel[ref._vadr + 3 : ref._vadr + 6])
+    for body in (ref, ker):
+        p, q = body.pose()
+        tw = body.twist()
+        p[:] = q[:] = tw[:] = 99.0  # callers own what they get
+        assert not np.any(data.xpos[body.body_id] == 99.0) and not np.any(body.twist() == 99.0)
+        assert body.width_m() == float(np.sum(data.qpos[body._pad_q]))
+    from handoverkit import jit
+
+    assert HumanBody(model, data, ref.handles, hp).compiled is jit.ENABLED
 
 
 # --------------------------------------------------------------------------- grip law
@@ -505,6 +661,47 @@ def test_giver_lets_go_when_pulled() -> None:
         phases.append(c.phase)
     assert "release" in phases
     assert phases.index("release") - phases.index("transfer") == pytest.approx(150, abs=3)
+
+
+def test_reach_is_exactly_the_minimum_jerk_profile() -> None:
+    # The behaviour evaluates the profile on scalars; it must be minimum_jerk's, bit for bit.
+    obj = get_object("bottle")
+    pr = HumanParams(reaction_delay_s=0.1, reach_duration_s=0.7)
+    h = SimulatedHuman(pr, Role.GIVER, obj=obj)
+    W = obj.weight_N
+    start = np.array(pr.p_world_start)
+    goal = np.array(pr.p_world_handover) + obj.grasp_offset(True)
+    h.reset(_obs(0.0, start, tangential=W, normal=12.0))
+    t, p, t0, n = 0.0, start, None, 0
+    while t < 1.0:
+        t += 0.001
+        c = h.step(_obs(t, p, tangential=W, normal=12.0, cues=("go",) if n == 0 else ()))
+        n += 1
+        if c.phase == "reach":
+            t0 = t if t0 is None else t0
+            p_mj, v_mj, _ = minimum_jerk(start, goal, pr.reach_duration_s, t - t0)
+            np.testing.assert_array_equal(c.p_world_target, p_mj)
+            np.testing.assert_array_equal(c.twist_target, np.r_[v_mj, 0.0, 0.0, 0.0])
+        p = c.p_world_target  # a perfectly tracking arm: the spring never clips
+    assert t0 == pytest.approx(0.101) and c.phase == "present"
+
+
+def test_behaviour_holds_through_bad_samples_and_names_a_bad_quaternion() -> None:
+    obj = get_object("bottle")
+    pr = HumanParams(load_filter_s=0.0)
+    h = SimulatedHuman(pr, Role.RECEIVER, obj=obj)
+    p = np.array(pr.p_world_start)
+    h.reset(_obs(0.0, p, tangential=2.0))
+    assert h.felt_load_N == pytest.approx(2.0)
+    nan_obs = _obs(0.01, p, tangential=math.nan, normal=math.nan, width=math.nan)
+    nan_obs.object = TrackedPose(0.0, np.array([0.6, math.nan, 1.0]), Q_H.copy())
+    c = h.step(nan_obs)  # a NaN sample is ignored: the last good estimate holds
+    assert h.felt_load_N == pytest.approx(2.0) and c.signals["felt_load_N"] == pytest.approx(2.0)
+    assert np.all(np.isfinite(c.p_world_target)) and c.phase == "wait"
+    bad = _obs(0.02, p, obj=np.array([0.6, 0.0, 1.0]))
+    bad.object.q_world = np.array([2.0, 0.0, 0.0, 0.0])
+    with pytest.raises(InputError, match="unit quaternion"):
+        h.step(bad)
 
 
 def test_bad_behaviour_params_raise_config_error() -> None:

@@ -82,8 +82,8 @@ from handoverkit.errors import ConfigError
 from handoverkit.human.hand import Q_WORLD_HUMAN_HAND, HumanHandParams
 from handoverkit.motion.minimum_jerk import minimum_jerk
 from handoverkit.objects import ObjectSpec
-from handoverkit.party import Command, Observation, Role, TrackedPose
-from handoverkit.spatial import rotate
+from handoverkit.party import Command, Observation, Role
+from handoverkit.spatial import UNIT_TOL, rotate
 
 __all__ = ["HumanParams", "SimulatedHuman", "grip_force_law"]
 
@@ -284,20 +284,42 @@ class HumanParams:
             )
 
 
-def _finite(a: np.ndarray) -> bool:
-    """All entries finite (a NaN or inf anywhere makes the sum non-finite); fast."""
-    return math.isfinite(float(np.asarray(a).sum()))
+_Vec3 = tuple[float, float, float]
+_ZERO3: _Vec3 = (0.0, 0.0, 0.0)
+_F64 = np.dtype(np.float64)
 
 
-def _pose_ok(tp: TrackedPose | None) -> bool:
-    if tp is None:
-        return False
-    p, q = tp.p_world, tp.q_world
-    return _finite(p) and _finite(q)
+def _floats(a: object) -> list[float]:
+    """``a`` (an array of any shape) as a flat list of Python floats."""
+    if type(a) is np.ndarray and a.dtype == _F64:
+        return a.tolist() if a.ndim == 1 else a.ravel().tolist()
+    return np.asarray(a, dtype=float).ravel().tolist()
+
+
+def _vec3(a: object) -> _Vec3:
+    """A 3-vector as a tuple of Python floats."""
+    x, y, z = _floats(a)
+    return (x, y, z)
+
+
+def _finite(values: list[float]) -> bool:
+    """All entries finite: a NaN or inf anywhere makes the sum non-finite (fast)."""
+    s = 0.0
+    for v in values:
+        s += v
+    return math.isfinite(s)
+
+
+def _dist(a: _Vec3 | list[float], b: _Vec3 | list[float]) -> float:
+    d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
 class SimulatedHuman:
     """The simulated human partner, a :class:`~handoverkit.party.Party`.
+
+    Positions are kept as tuples of Python floats: the 200 Hz step is a few
+    dozen scalar operations, which numpy's per-call overhead would dominate.
 
     Args:
         params: behaviour and hand parameters (drawn by :func:`.profiles.sample_human`).
@@ -323,12 +345,21 @@ class SimulatedHuman:
         self.role = Role.parse(role)
         self.obj = obj
         self.name = name
+        self._is_receiver = self.role is Role.RECEIVER
         self._weight = _G * obj.mass_kg
         self._offset = obj.grasp_offset(self.role is Role.GIVER)
-        self._other_offset = obj.grasp_offset(self.role is not Role.GIVER)
+        offset = np.asarray(self._offset, dtype=float)
+        self._offset_t = _vec3(offset)
+        other = np.asarray(obj.grasp_offset(self.role is not Role.GIVER), dtype=float)
+        # The partner's grasp point from this hand's: p + (other offset - own offset).
+        self._to_other = _vec3(other - offset)
+        # Where a giver presents, and a receiver's guess before it sees the object.
+        self._guess = _vec3(np.array(params.p_world_handover) + offset)
+        self._follow_base_y = float(params.p_world_handover[1] + offset[1])
         self._q_hand = np.array(params.q_world_hand)
         self._stiffness = params.hand.stiffness
         self._k_t = params.hand.stiffness_N_per_m
+        self._e_max = params.max_spring_force_N / self._k_t
         front = rotate(self._q_hand, np.array([0.0, 0.0, 1.0]))
         front[2] = 0.0
         n = float(np.linalg.norm(front))
@@ -337,25 +368,25 @@ class SimulatedHuman:
                 "HumanParams.q_world_hand: the hand's approach axis (local z) must not be "
                 f"vertical, got q = {params.q_world_hand!r}"
             )
-        self._u_front = front / n  # horizontal direction toward the partner
-        self._reset_state(np.array(params.p_world_start), 0.0)
+        self._u_front = _vec3(front / n)  # horizontal direction toward the partner
+        self._reset_state(params.p_world_start, 0.0)
 
     # -- state ---------------------------------------------------------------
 
-    def _reset_state(self, p_hold: np.ndarray, t: float) -> None:
+    def _reset_state(self, p_hold: _Vec3, t: float) -> None:
         self.phase = "wait"
         self._t_last = t
         self._t_go: float | None = None
         self._t_phase = t
-        self._p_hold = p_hold.copy()  # where the hand is held when not moving
-        self._p_from = p_hold.copy()  # start of the current minimum-jerk move
-        self._p_cmd = p_hold.copy()  # last commanded target
-        self._p_pull_ref = p_hold.copy()  # where a pull is measured from
-        self._p_present = p_hold.copy()  # where a giver presented the object
+        self._p_hold = p_hold  # where the hand is held when not moving
+        self._p_from = p_hold  # start of the current minimum-jerk move
+        self._p_cmd = p_hold  # last commanded target
+        self._p_pull_ref = p_hold  # where a pull is measured from
+        self._p_present = p_hold  # where a giver presented the object
         self._move_T = self.params.reach_duration_s
-        self._goal = p_hold.copy()
+        self._goal = p_hold
         self._load = 0.0
-        self._normal = np.zeros(2)
+        self._normal = (0.0, 0.0)
         self._width_hist = [float("nan")] * 3  # opening at t-40 ms, t-20 ms, now
         self._t_width = t
         self._t_full: float | None = None
@@ -371,33 +402,59 @@ class SimulatedHuman:
         p = np.asarray(obs.p_world_ee, dtype=float)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             p = np.array(self.params.p_world_start)
-        self._reset_state(p, float(obs.t_s))
-        self._sense(obs, 0.0)
+        self._reset_state(_vec3(p), float(obs.t_s))
+        self._sense(obs, 0.0, _floats(obs.p_world_ee))
 
     # -- sensing ---------------------------------------------------------------
 
-    def _sense(self, obs: Observation, dt: float) -> None:
+    def _sense(self, obs: Observation, dt: float, p: list[float]) -> None:
         ft, fn = obs.finger_tangential_N, obs.finger_normal_N
-        if ft is not None and _finite(ft):
-            raw = float(np.sum(np.maximum(ft, 0.0)))
-            tau = self.params.load_filter_s
-            a = 1.0 if tau <= 0.0 or dt <= 0.0 else dt / (tau + dt)
-            self._load += a * (raw - self._load)
-        if fn is not None and len(fn) >= 2 and _finite(fn):
-            self._normal[0], self._normal[1] = float(fn[0]), float(fn[1])
+        if ft is not None:
+            values = _floats(ft)
+            if _finite(values):
+                raw = 0.0
+                for v in values:
+                    if v > 0.0:
+                        raw += v
+                tau = self.params.load_filter_s
+                a = 1.0 if tau <= 0.0 or dt <= 0.0 else dt / (tau + dt)
+                self._load += a * (raw - self._load)
+        if fn is not None and len(fn) >= 2:
+            values = _floats(fn)
+            if _finite(values):
+                self._normal = (values[0], values[1])
         w = obs.gripper_width_m
         if math.isfinite(w) and obs.t_s - self._t_width >= 0.02:
             self._width_hist = [self._width_hist[1], self._width_hist[2], float(w)]
             self._t_width = obs.t_s
         # Pull felt through the arm: deflection from the intended position toward the
         # partner, who stands in front (along the hand's approach axis, horizontally).
-        p = obs.p_world_ee
-        self._pull = self._k_t * float((p - self._p_pull_ref) @ self._u_front)
+        r, u = self._p_pull_ref, self._u_front
+        self._pull = self._k_t * (
+            (p[0] - r[0]) * u[0] + (p[1] - r[1]) * u[1] + (p[2] - r[2]) * u[2]
+        )
 
-    def _seen_grasp_point(self, obs: Observation) -> np.ndarray | None:
-        if not _pose_ok(obs.object):
+    def _seen_grasp_point(self, obs: Observation) -> _Vec3 | None:
+        """The object's grasp point for this hand as seen: ``p + rotate(q, offset)``."""
+        tp = obs.object
+        if tp is None:
             return None
-        return obs.object.p_world + rotate(obs.object.q_world, self._offset)
+        p, q = _floats(tp.p_world), _floats(tp.q_world)
+        if not (_finite(p) and _finite(q)):
+            return None
+        if len(p) != 3 or len(q) != 4:
+            return _vec3(tp.p_world + rotate(tp.q_world, self._offset))
+        w, x, y, z = q
+        if not abs(math.sqrt(w * w + x * x + y * y + z * z) - 1.0) <= UNIT_TOL:
+            rotate(tp.q_world, self._offset)  # raises the InputError that names the quaternion
+        a, b, c = self._offset_t
+        # spatial.rotate on scalars: t = 2 u x v ; v' = v + w t + u x t
+        tx, ty, tz = 2.0 * (y * c - z * b), 2.0 * (z * a - x * c), 2.0 * (x * b - y * a)
+        return (
+            p[0] + (a + w * tx + (y * tz - z * ty)),
+            p[1] + (b + w * ty + (z * tx - x * tz)),
+            p[2] + (c + w * tz + (x * ty - y * tx)),
+        )
 
     @property
     def felt_load_N(self) -> float:
@@ -424,9 +481,9 @@ class SimulatedHuman:
         self.phase = phase
         self._t_phase = t
 
-    def _start_move(self, goal: np.ndarray, duration_s: float, t: float) -> None:
-        self._p_from = self._p_cmd.copy()
-        self._goal = goal.copy()
+    def _start_move(self, goal: _Vec3, duration_s: float, t: float) -> None:
+        self._p_from = self._p_cmd
+        self._goal = goal
         self._move_T = duration_s
         self._t_phase = t
 
@@ -437,33 +494,32 @@ class SimulatedHuman:
         t = float(obs.t_s)
         dt = t - self._t_last
         self._t_last = t
-        self._sense(obs, dt)
+        p_now = _floats(obs.p_world_ee)
+        self._sense(obs, dt, p_now)
         if self._t_go is None and "go" in obs.cues:
             self._t_go = t
-        if self.role is Role.RECEIVER:
-            p_t, v_t, ff_z, grip = self._receiver(obs, t)
+        if self._is_receiver:
+            p_t, v_t, ff_z, grip = self._receiver(obs, t, p_now)
         else:
-            p_t, v_t, ff_z, grip = self._giver(obs, t, dt)
+            p_t, v_t, ff_z, grip = self._giver(obs, t, dt, p_now)
         # The arm's spring never pulls or pushes harder than max_spring_force_N.
-        p_now = obs.p_world_ee
-        e = p_t - p_now
-        n = float(np.linalg.norm(e))
-        e_max = self.params.max_spring_force_N / self._k_t
+        e0, e1, e2 = p_t[0] - p_now[0], p_t[1] - p_now[1], p_t[2] - p_now[2]
+        n = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        e_max = self._e_max
         if n > e_max:
-            p_t = p_now + e * (e_max / n)
+            s = e_max / n
+            p_t = (p_now[0] + e0 * s, p_now[1] + e1 * s, p_now[2] + e2 * s)
         self._p_cmd = p_t
         # A presenting giver judges a pull by how far its hand was drawn from where
         # it presented the object (its arm yields sideways, its intention does not).
-        presenting = self.role is Role.GIVER and self.phase in ("present", "transfer")
+        presenting = not self._is_receiver and self.phase in ("present", "transfer")
         self._p_pull_ref = self._p_present if presenting else p_t
-        wrench = np.zeros(6)
-        wrench[2] = ff_z
         return Command(
-            p_world_target=p_t,
+            p_world_target=np.array(p_t),
             q_world_target=self._q_hand,
-            twist_target=np.concatenate((v_t, np.zeros(3))),
+            twist_target=np.array((v_t[0], v_t[1], v_t[2], 0.0, 0.0, 0.0)),
             stiffness=self._stiffness,
-            wrench_ff=wrench,
+            wrench_ff=np.array((0.0, 0.0, ff_z, 0.0, 0.0, 0.0)),
             grip_force_N=grip,
             phase=self.phase,
             signals={
@@ -474,32 +530,52 @@ class SimulatedHuman:
             },
         )
 
-    def _moving(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
-        p, v, _ = minimum_jerk(self._p_from, self._goal, self._move_T, t - self._t_phase)
-        return p, v, (t - self._t_phase) / self._move_T
+    def _moving(self, t: float) -> tuple[_Vec3, _Vec3, float]:
+        """The current minimum-jerk move at ``t``: position, velocity, progress (unclipped).
+
+        :func:`~handoverkit.motion.minimum_jerk.minimum_jerk` on scalars, the
+        same operations in the same order.
+        """
+        t_rel = t - self._t_phase
+        T = self._move_T
+        a, b = self._p_from, self._goal
+        tau = t_rel / T
+        tau = 0.0 if tau < 0.0 else (1.0 if tau > 1.0 else tau)
+        tau2 = tau * tau
+        tau3 = tau2 * tau
+        s = tau3 * (10.0 + tau * (-15.0 + 6.0 * tau))
+        ds = 30.0 * tau2 * (1.0 - tau) ** 2 / T
+        d0, d1, d2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+        p = (a[0] + d0 * s, a[1] + d1 * s, a[2] + d2 * s)
+        v = (d0 * ds, d1 * ds, d2 * ds)
+        if not math.isfinite(t_rel + p[0] + p[1] + p[2] + v[0] + v[1] + v[2]):
+            # Not finite somewhere: minimum_jerk names the bad input (or copes).
+            pa, va, _ = minimum_jerk(np.array(a), np.array(b), T, t_rel)
+            p, v = _vec3(pa), _vec3(va)
+        return p, v, t_rel / T
 
     def _started(self, t: float) -> bool:
         return self._t_go is not None and t >= self._t_go + self.params.reaction_delay_s
 
     # -- receiver ---------------------------------------------------------------
 
-    def _receiver(self, obs: Observation, t: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+    def _receiver(
+        self, obs: Observation, t: float, p_now: list[float]
+    ) -> tuple[_Vec3, _Vec3, float, float]:
         pr = self.params
         W = self._weight
-        zero = np.zeros(3)
         seen = self._seen_grasp_point(obs)
         if self.phase == "wait":
             if not self._started(t):
-                return self._p_hold, zero, 0.0, 0.0
-            guess = np.array(pr.p_world_handover) + self._offset
+                return self._p_hold, _ZERO3, 0.0, 0.0
             self._enter("reach", t)
-            self._start_move(seen if seen is not None else guess, pr.reach_duration_s, t)
+            self._start_move(seen if seen is not None else self._guess, pr.reach_duration_s, t)
         if self.phase == "reach":
             if seen is not None:
                 self._goal = seen  # online correction: re-aim at the object as seen
             p_t, v_t, _ = self._moving(t)
-            if float(np.linalg.norm(obs.p_world_ee - self._goal)) < pr.close_distance_m:
-                self._p_hold = self._goal.copy()
+            if _dist(p_now, self._goal) < pr.close_distance_m:
+                self._p_hold = self._goal
                 self._enter("grasp", t)
             else:
                 return p_t, v_t, 0.0, 0.0
@@ -507,7 +583,8 @@ class SimulatedHuman:
             if seen is not None:
                 self._p_hold = seen  # keep tracking the object until the pads touch
             w_old, _, w_now = self._width_hist
-            touching = bool(np.all(self._normal >= pr.contact_force_N))
+            c = pr.contact_force_N
+            touching = self._normal[0] >= c and self._normal[1] >= c
             stalled = (
                 t - self._t_phase > 0.06
                 and math.isfinite(w_old)
@@ -518,14 +595,15 @@ class SimulatedHuman:
                 # Closed on nothing: open and reach again.
                 self._enter("reach", t)
                 self._start_move(seen if seen is not None else self._goal, 0.5, t)
-                return self._p_cmd, zero, 0.0, 0.0
+                return self._p_cmd, _ZERO3, 0.0, 0.0
             if not (touching or stalled):
-                return self._p_hold, zero, 0.0, pr.grasp_force_N
+                return self._p_hold, _ZERO3, 0.0, pr.grasp_force_N
             self._enter("transfer", t)
         if self.phase == "transfer":
             s = _smooth((t - self._t_phase) / pr.transfer_duration_s)
             load_ant = W * s
-            p_t = self._p_hold + np.array([0.0, 0.0, pr.raise_m * s])
+            h = self._p_hold
+            p_t = (h[0], h[1], h[2] + pr.raise_m * s)
             grip = max(self._grip(max(self._load, load_ant)), pr.grasp_force_N)
             full = max(pr.full_load_fraction * W - pr.load_noise_N, 0.5 * W)
             if self._load >= full and s >= 1.0:
@@ -533,12 +611,11 @@ class SimulatedHuman:
             else:
                 self._t_full = None
             if self._t_full is None or t - self._t_full < pr.full_load_hold_s:
-                return p_t, zero, pr.load_compensation * load_ant, grip
+                return p_t, _ZERO3, pr.load_compensation * load_ant, grip
             self._p_cmd = p_t
-            start = np.array(pr.p_world_start)
-            goal = np.array([start[0], start[1], p_t[2]])
+            start = pr.p_world_start
             self._enter("retract", t)
-            self._start_move(goal, pr.retract_duration_s, t)
+            self._start_move((start[0], start[1], p_t[2]), pr.retract_duration_s, t)
         if self.phase in ("retract", "done"):
             p_t, v_t, tau = self._moving(t)
             grip = self._grip(max(self._load, W))
@@ -550,11 +627,10 @@ class SimulatedHuman:
     # -- giver ------------------------------------------------------------------
 
     def _giver(
-        self, obs: Observation, t: float, dt: float
-    ) -> tuple[np.ndarray, np.ndarray, float, float]:
+        self, obs: Observation, t: float, dt: float, p_now: list[float]
+    ) -> tuple[_Vec3, _Vec3, float, float]:
         pr = self.params
         W = self._weight
-        zero = np.zeros(3)
         load = self._load
         share = load / W
         ff_hold = pr.load_compensation * min(load, W)
@@ -562,21 +638,20 @@ class SimulatedHuman:
             # Anticipatory grip: never below the grip for the known weight while holding.
             grip = self._grip(max(load, W))
             if not self._started(t):
-                return self._p_hold, zero, pr.load_compensation * W, grip
-            goal = np.array(pr.p_world_handover) + self._offset
+                return self._p_hold, _ZERO3, pr.load_compensation * W, grip
             self._enter("reach", t)
-            self._start_move(goal, pr.reach_duration_s, t)
+            self._start_move(self._guess, pr.reach_duration_s, t)
         if self.phase == "reach":
             self._follow_partner(obs)
             p_t, v_t, tau = self._moving(t)
             grip = self._grip(max(load, W))
             if tau < 1.0:
                 return p_t, v_t, pr.load_compensation * W, grip
-            self._p_hold = self._goal.copy()
-            self._p_present = self._goal.copy()
+            self._p_hold = self._goal
+            self._p_present = self._goal
             self._enter("present", t)
         if self.phase in ("present", "transfer"):
-            near = self._partner_near(obs)
+            near = self._partner_near(obs, p_now)
             pulled = self._pull >= pr.pull_release_N
             low = load <= pr.release_share * W + pr.load_noise_N
             back = load >= 0.95 * W + pr.load_noise_N and not pulled
@@ -604,28 +679,30 @@ class SimulatedHuman:
             # In the transfer the upward feed-forward follows the felt load down and
             # never back up, and sideways the hold relaxes toward the hand (time
             # constant 2 yield_s) so the two arms do not squeeze the object...
-            z = float(obs.p_world_ee[2])
-            if z > self._p_hold[2]:
-                self._p_hold[2] = z
+            z = p_now[2]
+            h0, h1, h2 = self._p_hold
+            if z > h2:
+                h2 = z
             ff = ff_hold
             s_lost = 0.0
             if self.phase == "transfer":
                 a = min(max(0.5 * dt / pr.yield_s, 0.0), 1.0)
-                self._p_hold[:2] += a * (obs.p_world_ee[:2] - self._p_hold[:2])
+                h0 += a * (p_now[0] - h0)
+                h1 += a * (p_now[1] - h1)
                 # ... and the catch height follows the hand down, slowly (4 yield_s),
                 # so the giver never props the object above where the partner holds it.
-                self._p_hold[2] += 0.25 * a * (z - self._p_hold[2])
+                h2 += 0.25 * a * (z - h2)
                 self._ff_transfer = min(self._ff_transfer, ff_hold)
                 ff = self._ff_transfer
                 s_lost = min(max(1.0 - share, 0.0), 1.0)
-            z_catch = self._p_hold[2] - pr.lower_m * s_lost
-            p_t = self._p_hold.copy()
-            v_t = zero
+            self._p_hold = (h0, h1, h2)
+            z_catch = h2 - pr.lower_m * s_lost
             if z >= z_catch:
-                p_t[2] = z
-                v_t = np.array([0.0, 0.0, float(obs.twist_world_ee[2])])
+                p_t = (h0, h1, z)
+                v_t = (0.0, 0.0, float(obs.twist_world_ee[2]))
             else:
-                p_t[2] = z_catch
+                p_t = (h0, h1, z_catch)
+                v_t = _ZERO3
             if self.phase == "present":
                 grip = self._grip(max(load, W))
             else:
@@ -642,10 +719,10 @@ class SimulatedHuman:
             w = obs.gripper_width_m
             opened = math.isfinite(w) and w >= self.obj.grip_width_m + 0.02
             if not opened and t - self._t_phase < 0.4:
-                return self._p_hold, zero, 0.0, 0.0
+                return self._p_hold, _ZERO3, 0.0, 0.0
             self._p_cmd = self._p_hold
             self._enter("retract", t)
-            self._start_move(np.array(pr.p_world_start), pr.retract_duration_s, t)
+            self._start_move(pr.p_world_start, pr.retract_duration_s, t)
         if self.phase in ("retract", "done"):
             p_t, v_t, tau = self._moving(t)
             if tau >= 1.0 and self.phase == "retract":
@@ -653,22 +730,31 @@ class SimulatedHuman:
             return p_t, v_t, 0.0, 0.0
         raise AssertionError(f"unknown giver phase {self.phase!r}")  # pragma: no cover
 
-    def _partner_near(self, obs: Observation) -> bool:
+    def _partner_near(self, obs: Observation, p_now: list[float]) -> bool:
         """Whether the partner's hand is seen at the object's other grasp point."""
-        if not _pose_ok(obs.partner):
+        tp = obs.partner
+        if tp is None:
+            return False
+        p = _floats(tp.p_world)
+        if not (_finite(p) and _finite(_floats(tp.q_world))):
             return False
         # The giver holds the object: its other grasp point follows from its own hand.
-        other = obs.p_world_ee + (self._other_offset - self._offset)
-        return float(np.linalg.norm(obs.partner.p_world - other)) <= self.params.partner_near_m
+        d = self._to_other
+        other = (p_now[0] + d[0], p_now[1] + d[1], p_now[2] + d[2])
+        return _dist(p, other) <= self.params.partner_near_m
 
     def _follow_partner(self, obs: Observation) -> None:
         """Shift the presenting goal sideways toward the robot's hand as seen (<= 5 cm)."""
         pr = self.params
-        if pr.partner_follow <= 0.0 or not _pose_ok(obs.partner):
+        tp = obs.partner
+        if pr.partner_follow <= 0.0 or tp is None:
             return
-        base = pr.p_world_handover[1] + self._offset[1]
-        dy = pr.partner_follow * (float(obs.partner.p_world[1]) - base)
-        self._goal[1] = base + min(max(dy, -0.05), 0.05)
+        if not (_finite(_floats(tp.p_world)) and _finite(_floats(tp.q_world))):
+            return
+        base = self._follow_base_y
+        dy = pr.partner_follow * (float(tp.p_world[1]) - base)
+        g = self._goal
+        self._goal = (g[0], base + min(max(dy, -0.05), 0.05), g[2])
 
 
 def _smooth(x: float) -> float:

@@ -37,6 +37,10 @@ Model (built by :func:`add_human_hand`, run by :class:`HumanBody`):
   on the hand and pad bodies); the weight of a held object is not, it is
   carried by the spring and by the ``wrench_ff`` the behaviour sends.
 
+:meth:`HumanBody.apply` runs every physics tick, so it evaluates this law in a
+compiled kernel (:mod:`handoverkit.jit`); the numpy implementation stays as the
+reference (``compiled=False``) and the two agree to rounding.
+
 All geoms collide with everything (object, robot, environment) except each
 other; contacts between the hand and the robot are how the world detects a
 collision.
@@ -58,9 +62,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from handoverkit import jit
 from handoverkit.errors import ConfigError, InputError
 from handoverkit.party import Command
-from handoverkit.spatial import cross3, quat_error
+from handoverkit.spatial import SMALL_ANGLE, UNIT_TOL, cross3, quat_error
 
 __all__ = [
     "Q_WORLD_HUMAN_HAND",
@@ -343,11 +348,15 @@ class HumanBody:
     places the hand (and optionally closes it around an object) *before* a
     trial starts; nothing here writes ``qpos`` afterwards.
 
+    :meth:`apply` and :meth:`twist` run a compiled kernel (:mod:`handoverkit.jit`)
+    or the numpy reference; both compute the same forces (to rounding).
+
     Args:
         model: compiled model containing the hand.
         data: its data.
         handles: what :func:`add_human_hand` returned.
         params: the same parameters the hand was built with.
+        compiled: use the compiled kernels; ``None``: :data:`handoverkit.jit.ENABLED`.
     """
 
     def __init__(
@@ -356,11 +365,14 @@ class HumanBody:
         data: mujoco.MjData,
         handles: HumanHandles,
         params: HumanHandParams | None = None,
+        *,
+        compiled: bool | None = None,
     ) -> None:
         self.model = model
         self.data = data
         self.handles = handles
         self.params = params or HumanHandParams()
+        self.compiled = jit.use_compiled(compiled)
         obj = mujoco.mjtObj
 
         def idx(kind: mujoco.mjtObj, name: str) -> int:
@@ -387,9 +399,59 @@ class HumanBody:
         self._dt = float(model.opt.timestep)
         self._k_cached: np.ndarray | None = None
         self._d_cached = np.zeros(6)
+        # The kernel's numbers in one array (see _apply_kernel): the grip state
+        # (closing flag, pad reference; _closing and _q_ref read and write it),
+        # the grip parameters, and the stiffness whose critical damping is in
+        # _d_crit (NaN: none yet).
+        hp = self.params
+        self._kb = np.full(_KB_SIZE, np.nan)
+        self._kb[_KB_PRM : _KB_PRM + 9] = (
+            hp.max_grip_force_N,
+            self._v_pad * self._dt,
+            self._v_pad,
+            self._closed_ref,
+            self._half_open,
+            hp.pad_kp_N_per_m,
+            hp.pad_kd_Ns_per_m,
+            -hp.open_force_N,
+            0.5 * hp.centering_N_per_m,
+        )
+        self._state = self._kb[:2]
+        self._k_crit = self._kb[_KB_K : _KB_K + 6]
+        self._d_crit = np.zeros(6)
+        b = self.body_id
+        self._kernel_idx = np.array(
+            [b, self._vadr, *self._pad_q, *self._pad_v, *self._act], dtype=np.int64
+        )
+        # MjData's arrays are fixed buffers: keep them (and the hand's rows) once.
+        self._mj_arrays = (
+            data.xpos, data.xquat, data.xmat, data.xipos,
+            data.qvel, data.qpos, data.xfrc_applied, data.ctrl,
+        )  # fmt: skip
+        self._qpos, self._qvel, self._xmat = data.qpos, data.qvel, data.xmat
+        self._xpos_b, self._xquat_b = data.xpos[b], data.xquat[b]
+        self._i_pad_q = (int(self._pad_q[0]), int(self._pad_q[1]))
+        # The command's arrays last checked fit for the kernel (float64, (n,), contiguous).
+        self._fast: tuple[object, ...] = (None,) * 6
         self.reset()
 
     # -- state -------------------------------------------------------------
+
+    @property
+    def _closing(self) -> bool:
+        return bool(self._state[0] != 0.0)
+
+    @_closing.setter
+    def _closing(self, value: bool) -> None:
+        self._state[0] = 1.0 if value else 0.0
+
+    @property
+    def _q_ref(self) -> float:
+        return float(self._state[1])
+
+    @_q_ref.setter
+    def _q_ref(self, value: float) -> None:
+        self._state[1] = value
 
     def reset(self) -> None:
         """Forget the grip state (pads' reference at their current opening)."""
@@ -450,11 +512,12 @@ class HumanBody:
 
     def pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Grasp-frame position ``(3,)`` (m) and orientation ``(w, x, y, z)``, world."""
-        d = self.data
-        return d.xpos[self.body_id].copy(), d.xquat[self.body_id].copy()
+        return self._xpos_b.copy(), self._xquat_b.copy()
 
     def twist(self) -> np.ndarray:
         """Grasp-frame twist ``[v; omega]`` in the world frame, ``(6,)``."""
+        if self.compiled:
+            return _twist_kernel(self._qvel, self._xmat, self._vadr, self.body_id)
         d = self.data
         v = d.qvel[self._vadr : self._vadr + 3]
         w_local = d.qvel[self._vadr + 3 : self._vadr + 6]
@@ -463,7 +526,9 @@ class HumanBody:
 
     def width_m(self) -> float:
         """Opening between the pads' inner faces, m."""
-        return float(np.sum(self.data.qpos[self._pad_q]))
+        i0, i1 = self._i_pad_q
+        q = self._qpos
+        return q.item(i0) + q.item(i1)
 
     def critical_damping(self, stiffness: np.ndarray) -> np.ndarray:
         """Damping ``(6,)`` for ``stiffness`` ``(6,)`` at the arm's damping ratio.
@@ -486,6 +551,60 @@ class HumanBody:
         pad motors (no ``qpos``). ``command.grip_force_N > 0`` closes the hand
         with that force (clipped to ``max_grip_force_N``), ``0`` opens it.
         """
+        if not self.compiled:
+            self._apply_reference(command)
+            return
+        c = command
+        p_d, q_d, tw_d = c.p_world_target, c.q_world_target, c.twist_target
+        k, damping, ff = c.stiffness, c.damping, c.wrench_ff
+        fast = self._fast
+        if (
+            p_d is not fast[0]
+            or q_d is not fast[1]
+            or tw_d is not fast[2]
+            or k is not fast[3]
+            or damping is not fast[4]
+            or ff is not fast[5]
+        ) and not self._adopt(p_d, q_d, tw_d, k, damping, ff):
+            self._apply_reference(command)  # not plain float arrays: the general path
+            return
+        grip = c.grip_force_N
+        if type(grip) is not float:
+            try:
+                grip = float(grip)
+            except (TypeError, ValueError):
+                self._apply_reference(command)  # raises as the reference does
+                return
+        crit = damping is None
+        status = _apply_kernel(
+            *self._mj_arrays, p_d, q_d, tw_d, k, self._d_crit if crit else damping, ff, grip, crit,
+            self._kb, self._kernel_idx, self.last_wrench,
+        )  # fmt: skip
+        if status == _NEW_STIFFNESS:  # a new stiffness: its critical damping, once
+            self._k_crit[:] = k
+            self._d_crit[:] = self.critical_damping(k)
+            status = _apply_kernel(
+                *self._mj_arrays, p_d, q_d, tw_d, k, self._d_crit, ff, grip, False,
+                self._kb, self._kernel_idx, self.last_wrench,
+            )  # fmt: skip
+        if status != _OK:
+            self._apply_reference(command)  # a bad quaternion: raises the reference's error
+
+    def _adopt(self, *arrays: object) -> bool:
+        """Whether the command's arrays can go to the kernel as they are (then remember them)."""
+        for i, (a, seen) in enumerate(zip(arrays, self._fast, strict=True)):
+            if a is seen or (i == 4 and a is None):  # damping None: critically damped
+                continue
+            if not (type(a) is np.ndarray and a.dtype == _F64 and a.shape == _SHAPES[i]):
+                return False
+            flags = a.flags
+            if not (flags.c_contiguous and flags.aligned and flags.writeable):
+                return False
+        self._fast = arrays
+        return True
+
+    def _apply_reference(self, command: Command) -> None:
+        """The numpy reference of :meth:`apply` (the kernel computes the same)."""
         d, hp = self.data, self.params
         b = self.body_id
         p = d.xpos[b]
@@ -537,3 +656,172 @@ class HumanBody:
     def closing(self) -> bool:
         """Whether the pads are currently commanded closed."""
         return self._closing
+
+
+# -- compiled kernels (the numpy reference: HumanBody._apply_reference, .twist) --
+
+_OK, _BAD_QUAT, _NEW_STIFFNESS = 0, 1, 2
+_KB_PRM, _KB_K, _KB_SIZE = 2, 11, 17  # layout of HumanBody._kb (see _apply_kernel)
+_F64 = np.dtype(np.float64)
+_SHAPES = ((3,), (4,), (6,), (6,), (6,), (6,))  # p, q, twist, K, D, wrench_ff
+
+
+@jit.njit
+def _pymax(a: float, b: float) -> float:
+    # Python's max(a, b): a unless b is larger (so a NaN in a is kept, in b ignored).
+    return b if b > a else a
+
+
+@jit.njit
+def _pymin(a: float, b: float) -> float:
+    return b if b < a else a
+
+
+@jit.njit
+def _apply_kernel(
+    xpos: np.ndarray,
+    xquat: np.ndarray,
+    xmat: np.ndarray,
+    xipos: np.ndarray,
+    qvel: np.ndarray,
+    qpos: np.ndarray,
+    xfrc: np.ndarray,
+    ctrl: np.ndarray,
+    p_d: np.ndarray,
+    q_d: np.ndarray,
+    tw_d: np.ndarray,
+    k: np.ndarray,
+    dmp: np.ndarray,
+    ff: np.ndarray,
+    grip_cmd: float,
+    crit: bool,
+    kb: np.ndarray,
+    idx: np.ndarray,
+    wrench: np.ndarray,
+) -> int:
+    """:meth:`HumanBody._apply_reference`, operation for operation, on scalars.
+
+    MjData's arrays, then the command's (``dmp``: its damping, or with
+    ``crit`` the critical damping of the stiffness in ``kb``), then ``kb``:
+    closing flag and pad reference (updated), max grip, reference step per
+    tick, pad speed, closed and open references, kp, kd, -open force,
+    centring / 2, the stiffness ``dmp`` is critical for; ``idx``: body,
+    free-joint dof address, pad qpos (2), pad dofs (2), pad actuators (2);
+    ``wrench``: gets ``[f; tau]`` at the grasp point.
+
+    Returns:
+        ``_OK``; ``_BAD_QUAT`` (a quaternion not finite or not unit; nothing
+        written); ``_NEW_STIFFNESS`` (``crit`` and ``k`` is not the stiffness
+        in ``kb``: recompute the damping; nothing written).
+    """
+    if crit:
+        for i in range(6):
+            if not k[i] == kb[_KB_K + i]:  # NaN never matches, as in np.array_equal
+                return _NEW_STIFFNESS
+    b = idx[0]
+    va = idx[1]
+    # quat_error(q_d, xquat[b]), with its unit checks.
+    w1, x1, y1, z1 = q_d[0], q_d[1], q_d[2], q_d[3]
+    w2, x2, y2, z2 = xquat[b, 0], xquat[b, 1], xquat[b, 2], xquat[b, 3]
+    if not abs(math.sqrt(w1 * w1 + x1 * x1 + y1 * y1 + z1 * z1) - 1.0) <= UNIT_TOL:
+        return _BAD_QUAT
+    if not abs(math.sqrt(w2 * w2 + x2 * x2 + y2 * y2 + z2 * z2) - 1.0) <= UNIT_TOL:
+        return _BAD_QUAT
+    ew = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
+    ex = -w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2
+    ey = -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2
+    ez = -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2
+    if ew < 0.0:
+        ew, ex, ey, ez = -ew, -ex, -ey, -ez
+    n = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if n >= SMALL_ANGLE:
+        lf = math.atan2(n, ew) / n
+    elif ew > 0.0:
+        lf = 1.0 / ew
+    elif n > 0.0:
+        lf = math.atan2(n, ew) / n
+    else:
+        lf = math.nan
+    fq = 2.0 * lf
+    e = (fq * ex, fq * ey, fq * ez)
+    # The spring-damper at the grasp point; omega = R omega_local.
+    r = xmat[b]
+    wl0, wl1, wl2 = qvel[va + 3], qvel[va + 4], qvel[va + 5]
+    w = (
+        r[0] * wl0 + r[1] * wl1 + r[2] * wl2,
+        r[3] * wl0 + r[4] * wl1 + r[5] * wl2,
+        r[6] * wl0 + r[7] * wl1 + r[8] * wl2,
+    )
+    f0 = k[0] * (p_d[0] - xpos[b, 0]) + dmp[0] * (tw_d[0] - qvel[va]) + ff[0]
+    f1 = k[1] * (p_d[1] - xpos[b, 1]) + dmp[1] * (tw_d[1] - qvel[va + 1]) + ff[1]
+    f2 = k[2] * (p_d[2] - xpos[b, 2]) + dmp[2] * (tw_d[2] - qvel[va + 2]) + ff[2]
+    t0 = k[3] * e[0] + dmp[3] * (tw_d[3] - w[0]) + ff[3]
+    t1 = k[4] * e[1] + dmp[4] * (tw_d[4] - w[1]) + ff[4]
+    t2 = k[5] * e[2] + dmp[5] * (tw_d[5] - w[2]) + ff[5]
+    # xfrc_applied acts at the CoM: add (p - p_com) x f.
+    a0, a1, a2 = xpos[b, 0] - xipos[b, 0], xpos[b, 1] - xipos[b, 1], xpos[b, 2] - xipos[b, 2]
+    xfrc[b, 0] = f0
+    xfrc[b, 1] = f1
+    xfrc[b, 2] = f2
+    xfrc[b, 3] = t0 + (a1 * f2 - a2 * f1)
+    xfrc[b, 4] = t1 + (a2 * f0 - a0 * f2)
+    xfrc[b, 5] = t2 + (a0 * f1 - a1 * f0)
+    wrench[0], wrench[1], wrench[2] = f0, f1, f2
+    wrench[3], wrench[4], wrench[5] = t0, t1, t2
+    # The grip.
+    grip_max, step, v_pad, closed_ref = kb[2], kb[3], kb[4], kb[5]
+    half_open, kp, kd, f_open, half_centering = kb[6], kb[7], kb[8], kb[9], kb[10]
+    grip = _pymin(_pymax(grip_cmd, 0.0), grip_max)
+    q0, q1 = qpos[idx[2]], qpos[idx[3]]
+    q_ref = kb[1]
+    if grip > 0.0:
+        if kb[0] == 0.0:
+            kb[0] = 1.0
+            q_ref = _pymin(_pymin(q_ref, q0), q1)
+        q_ref = _pymax(q_ref - step, closed_ref)
+        v_ref = -v_pad if q_ref > closed_ref else 0.0
+    else:
+        if kb[0] != 0.0:
+            kb[0] = 0.0
+            q_ref = _pymax(_pymax(q_ref, q0), q1)
+        q_ref = _pymin(q_ref + step, half_open)
+        v_ref = v_pad if q_ref < half_open else 0.0
+    kb[1] = q_ref
+    asym = half_centering * (q0 - q1)
+    fc = kp * (q0 - q_ref) + kd * (qvel[idx[4]] - v_ref)
+    ctrl[idx[6]] = -(_pymin(_pymax(fc, f_open), grip) + asym)
+    fc = kp * (q1 - q_ref) + kd * (qvel[idx[5]] - v_ref)
+    ctrl[idx[7]] = -(_pymin(_pymax(fc, f_open), grip) - asym)
+    return _OK
+
+
+@jit.njit
+def _twist_kernel(qvel: np.ndarray, xmat: np.ndarray, va: int, b: int) -> np.ndarray:
+    """:meth:`HumanBody.twist`'s reference on scalars: ``[v; R omega_local]``."""
+    out = np.empty(6)
+    r = xmat[b]
+    wl0, wl1, wl2 = qvel[va + 3], qvel[va + 4], qvel[va + 5]
+    out[0], out[1], out[2] = qvel[va], qvel[va + 1], qvel[va + 2]
+    out[3] = r[0] * wl0 + r[1] * wl1 + r[2] * wl2
+    out[4] = r[3] * wl0 + r[4] * wl1 + r[5] * wl2
+    out[5] = r[6] * wl0 + r[7] * wl1 + r[8] * wl2
+    return out
+
+
+def _warm_up() -> None:
+    """Compile (or load) the kernels with the argument types a trial uses."""
+    x2 = np.zeros((2, 3))
+    q2 = np.array([[1.0, 0.0, 0.0, 0.0]] * 2)
+    m2 = np.tile(np.eye(3).ravel(), (2, 1))
+    v = np.zeros(8)
+    idx = np.array([1, 0, 6, 7, 6, 7, 0, 1], dtype=np.int64)
+    kb = np.zeros(_KB_SIZE)
+    for crit in (True, False):
+        _apply_kernel(
+            x2, q2, m2, x2, v, v, np.zeros((2, 6)), np.zeros(2), np.zeros(3), q2[0].copy(),
+            np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6), 1.0, crit, kb, idx, np.zeros(6),
+        )  # fmt: skip
+    _twist_kernel(v, m2, 0, 1)
+
+
+jit.on_warm_up(_warm_up)

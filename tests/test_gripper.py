@@ -208,3 +208,28 @@ def test_bad_inputs_and_parameters():
         GripperController(dataclasses.replace(HandParams(), finger_armature_kg=0.1))
     with pytest.raises(ConfigError, match="dt_s"):
         GripperController(HandParams(), dt_s=0.0)
+
+
+def _law_as_written(g: GripperController, w: float, qd: np.ndarray, F: float) -> list[float]:
+    """The module docstring's law with min/max, as a reference for the written-out clips."""
+    f_max, v = g.hand.max_grip_force_N, g.hand.finger_speed_mps
+    if F > 0.0:
+        F = min(F, f_max)
+        gl, gr = (min(max(F / v * (v + s), -f_max), F) for s in qd)
+        return [-min(gl, gr + g.touch_force_N), -min(gr, gl + g.touch_force_N)]
+    v_open = v * min(1.0, max(0.0, g.hand.max_width_m - w) / (2.0 * 0.002))
+    return [min(max(f_max / v * (v_open - s), -f_max), f_max) for s in qd]
+
+
+@pytest.mark.parametrize("hand", [HandParams.franka(), HandParams.wsg50()])
+def test_law_equals_its_written_form_bit_for_bit(hand):
+    """Random states across every branch and clip: the per-tick code is the documented law."""
+    g = GripperController(hand)
+    rng = np.random.default_rng(0)
+    v = hand.finger_speed_mps
+    for _ in range(3000):
+        w = rng.uniform(-0.01, hand.max_width_m + 0.01)
+        qd = rng.uniform(-3 * v, 3 * v, 2)
+        F = float(rng.choice([0.0, rng.uniform(0, 1.5 * hand.max_grip_force_N)]))
+        got = g.step(w, np.array([w / 2, w / 2]), qd, F)
+        assert got.tolist() == _law_as_written(g, w, qd, F)

@@ -715,3 +715,190 @@ def test_panda_with_hand_converges_to_attractor(frictionless, pos_tol_m):
     p, q = arm.tcp_pose()
     assert np.linalg.norm(p - p_d) < pos_tol_m
     assert np.linalg.norm(quat_error(q_d, q)) < 0.01
+
+
+# --------------------------------------------------------------------------- compiled path
+
+
+def _random_command(rng: np.random.Generator, s: ArmState, stiffness, damping) -> Command:
+    return Command(
+        p_world_target=s.p + rng.normal(0, 0.03, 3),
+        q_world_target=rotated(s.q, rng.normal(0, 0.2, 3)),
+        twist_target=rng.normal(0, 0.1, 6),
+        stiffness=np.array(stiffness, dtype=float),
+        damping=None if damping is None else np.array(damping, dtype=float),
+        wrench_ff=rng.normal(0, 2, 6),
+    )
+
+
+def _run_both(params, states, commands, *, use_mass=True, posture=True, reset=None):
+    """Each tick through the kernel and through the numpy reference: torques and attributes."""
+    fast = ImpedanceController(params, compiled=True)
+    slow = ImpedanceController(params, compiled=False)
+    if reset is not None:
+        fast.reset(**reset)
+        slow.reset(**reset)
+    out = []
+    for s, command in zip(states, commands, strict=True):
+        args = (s.J, s.twist, s.p, s.q, command, s.bias, s.M if use_mass else None)
+        joints = (s.qpos, s.qvel) if posture else (None, None)
+        tau_f = fast.torque(*args, *joints)
+        tau_s = slow.torque(*args, *joints)
+        out.append((tau_f, tau_s))
+        np.testing.assert_allclose(tau_f, tau_s, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(fast.damping_, slow.damping_, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(
+            fast.lambda_diag_, slow.lambda_diag_, rtol=1e-10, atol=1e-14, equal_nan=True
+        )
+        assert fast.mode_ == slow.mode_
+    return fast, slow, out
+
+
+STIFF = (900.0, 700.0, 800.0, 60.0, 40.0, 50.0)
+
+
+@pytest.mark.parametrize("use_mass", [True, False])
+@pytest.mark.parametrize("posture", [True, False])
+@pytest.mark.parametrize(
+    ("stiffness", "damping"),
+    [
+        (STIFF, None),  # critical damping from Lambda (or unit mass)
+        (STIFF, (40.0, 50.0, 60.0, 2.0, 3.0, 4.0)),  # the command's damping
+        ((900.0, 0.0, 700.0, 80.0, 0.0, 50.0), None),  # K = 0 axes track velocity
+        ((0.0,) * 6, None),  # velocity mode, params.velocity_gain
+        ((0.0,) * 6, (30.0,) * 6),  # velocity mode, explicit K_d
+    ],
+)
+def test_compiled_controller_equals_reference(arm, use_mass, posture, stiffness, damping):
+    states = random_states(arm, 6)
+    rng = np.random.default_rng(9)
+    commands = [_random_command(rng, s, stiffness, damping) for s in states]
+    params = ImpedanceParams(nullspace_stiffness=8.0)  # posture target: the first tick's q
+    fast, _, _ = _run_both(params, states, commands, use_mass=use_mass, posture=posture)
+    assert fast.mode_ == ("impedance" if any(stiffness) else "velocity")
+    if posture:
+        np.testing.assert_array_equal(fast._q_null, states[0].qpos)
+    else:
+        assert fast._q_null is None
+
+
+def test_compiled_controller_limits_equal_reference(arm):
+    """Torque clip and rate limit over ticks, from a reset torque, with a set posture target."""
+    states = random_states(arm, 8)
+    rng = np.random.default_rng(10)
+    commands = [_random_command(rng, s, STIFF, None) for s in states]
+    params = ImpedanceParams(
+        torque_limits=(30.0, 30.0, 20.0, 20.0, 10.0, 10.0, 5.0),
+        max_torque_rate=20000.0,
+        nullspace_damping=1.5,
+        q_nullspace=tuple(Q0 + 0.1),
+    )
+    _, _, out = _run_both(params, states, commands, reset={"tau_prev": np.zeros(7)})
+    taus = np.array([t for t, _ in out])
+    assert np.abs(taus).max() == pytest.approx(30.0)  # the clip binds
+    steps = np.abs(np.diff(np.vstack([np.zeros(7), taus]), axis=0))
+    assert steps.max() == pytest.approx(20.0)  # the rate limit binds: 20000 N m/s * 1 ms
+    # the same after a reset() in the middle of a run, and with no limits at all
+    fast, slow, _ = _run_both(ImpedanceParams(), states[:3], commands[:3])
+    for ctrl in (fast, slow):
+        ctrl.reset(q_joints=Q0 - 0.1, tau_prev=np.ones(7))
+    for s, command in zip(states[3:], commands[3:], strict=True):
+        args = (s.J, s.twist, s.p, s.q, command, s.bias, s.M, s.qpos, s.qvel)
+        np.testing.assert_allclose(fast.torque(*args), slow.torque(*args), rtol=1e-10, atol=1e-12)
+
+
+def test_compiled_controller_takes_any_float_input_like_the_reference(arm):
+    """Packed state buffers, read-only and strided arrays, lists: same torques on both paths."""
+    s = random_states(arm, 1)[0]
+    rng = np.random.default_rng(11)
+    command = _random_command(rng, s, STIFF, None)
+    slow = ImpedanceController(compiled=False)
+    expected = slow.torque(s.J, s.twist, s.p, s.q, command, s.bias, s.M, s.qpos, s.qvel)
+    # one buffer holding the whole state (as Arm.read_state hands it over)
+    parts = (s.J, s.twist, s.p, s.q, s.bias, s.M, s.qpos, s.qvel)
+    buf = np.concatenate([a.ravel() for a in parts])
+    views, o = [], 0
+    for a in parts:
+        views.append(buf[o : o + a.size].reshape(a.shape))
+        o += a.size
+    J, tw, p, q, bias, M, qj, dq = views
+    fast = ImpedanceController(compiled=True)
+    tau = fast.torque(J, tw, p, q, command, bias, M, qj, dq)
+    assert fast._packed[1] is not None  # the packed entry point ran
+    np.testing.assert_allclose(tau, expected, rtol=1e-10, atol=1e-12)
+    for transform in (
+        lambda a: _read_only(a),
+        lambda a: np.repeat(a, 2, axis=-1)[..., ::2],  # strided views
+        lambda a: a.tolist(),  # lists: the reference takes this tick
+    ):
+        fast = ImpedanceController(compiled=True)
+        other = Command(
+            p_world_target=transform(command.p_world_target),
+            q_world_target=transform(command.q_world_target),
+            twist_target=transform(command.twist_target),
+            stiffness=transform(command.stiffness),
+            wrench_ff=transform(command.wrench_ff),
+        )
+        tau = fast.torque(
+            *(transform(a) for a in (s.J, s.twist, s.p, s.q)), other,
+            *(transform(a) for a in (s.bias, s.M, s.qpos, s.qvel)),
+        )  # fmt: skip
+        np.testing.assert_allclose(tau, expected, rtol=1e-10, atol=1e-12)
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a = a.copy()
+    a.flags.writeable = False
+    return a
+
+
+def test_compiled_controller_raises_the_reference_errors():
+    """Bad inputs give the same InputError, word for word, on both paths, and the same state."""
+    J = np.random.default_rng(8).normal(size=(6, 7))
+    unit = np.array([1.0, 0, 0, 0])
+    good = dict(p_world_target=np.zeros(3), q_world_target=unit, stiffness=np.ones(6))
+    state = {"J": J, "twist": np.zeros(6), "p": np.zeros(3), "q": unit, "bias": np.zeros(7)}
+    posture = {"q_joints": np.zeros(7), "dq": np.ones(7)}
+    cases = [  # (changes to the state, changes to the command)
+        ({}, {"p_world_target": np.array([0, math.nan, 0])}),
+        ({}, {"stiffness": -np.ones(6)}),
+        ({}, {"stiffness": np.ones(5)}),
+        ({}, {"damping": -np.ones(6)}),
+        ({}, {"wrench_ff": np.full(6, math.nan)}),
+        ({}, {"q_world_target": np.array([0.5, 0, 0, 0])}),
+        ({"q": np.array([1.0, 0.1, 0, 0])}, {}),
+        ({"twist": np.zeros(5)}, {}),
+        ({"J": np.full((6, 7), math.nan)}, {}),
+        ({"M": np.full((7, 7), math.nan), **posture}, {}),
+        ({"M": np.eye(6)}, {}),
+        ({**posture, "dq": np.array([0, 0, math.inf, 0, 0, 0, 0])}, {}),
+    ]
+    for state_changes, command_changes in cases:
+        args = {**state, **state_changes}
+        command = Command(**{**good, **command_changes})
+        messages, q_nulls = [], []
+        for compiled in (True, False):
+            ctrl = ImpedanceController(ImpedanceParams(), compiled=compiled)
+            with pytest.raises(InputError) as info:
+                ctrl.torque(command=command, **args)
+            messages.append(str(info.value))
+            q_nulls.append(None if ctrl._q_null is None else ctrl._q_null.copy())
+        assert messages[0] == messages[1]
+        assert (q_nulls[0] is None) == (q_nulls[1] is None)
+        if q_nulls[0] is not None:
+            np.testing.assert_array_equal(q_nulls[0], q_nulls[1])
+
+
+def test_compiled_controller_switches_paths_without_losing_state(arm):
+    """A tick the reference takes (a list input) between kernel ticks: same state as all-numpy."""
+    states = random_states(arm, 6)
+    rng = np.random.default_rng(12)
+    commands = [_random_command(rng, s, STIFF, None) for s in states]
+    params = ImpedanceParams(max_torque_rate=3000.0)
+    fast = ImpedanceController(params, compiled=True)
+    slow = ImpedanceController(params, compiled=False)
+    for k, (s, command) in enumerate(zip(states, commands, strict=True)):
+        twist = s.twist.tolist() if k in (0, 3) else s.twist  # ticks 0 and 3: the reference
+        args = (s.J, twist, s.p, s.q, command, s.bias, s.M, s.qpos, s.qvel)
+        np.testing.assert_allclose(fast.torque(*args), slow.torque(*args), rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(fast._q_null, states[0].qpos)

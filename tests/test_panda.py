@@ -452,3 +452,120 @@ def test_hand_params_validation_and_presets():
     with pytest.raises(ConfigError, match="7 values"):
         PandaJointParams(damping_Nms_per_rad=(0.1,) * 6)
     assert dataclasses.replace(HandParams(), pad_condim=6).pad_condim == 6
+
+
+# -------------------------------------------------------- read_state (1 kHz path)
+def _random_motion(model, data, rng: np.random.Generator) -> None:
+    """A random configuration and velocity of every dof, with kinematics and M up to date."""
+    arm_q = _random_q(rng)
+    data.qpos[:7] = arm_q
+    data.qvel[:] = rng.normal(0.0, 0.5, model.nv)
+    mujoco.mj_forward(model, data)
+
+
+@pytest.mark.parametrize("step_first", [False, True])
+def test_read_state_equals_the_per_quantity_methods(panda, step_first):
+    """Bit for bit, after mj_forward and after mj_step1, with the fingers and a free box moving."""
+    spec = mujoco.MjSpec()
+    apply_physics_options(spec)
+    handles = add_panda(spec, hand=HandParams.franka())
+    box = spec.worldbody.add_body(name="box", pos=[0.5, 0.0, 0.5])
+    box.add_freejoint()
+    box.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03, 0.03, 0.03], mass=0.5)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    fast = Arm(model, data, handles, compiled=True)
+    slow = Arm(model, data, handles, compiled=False)
+    assert fast._span is not None  # the gather kernel runs, not the fallback
+    rng = np.random.default_rng(0)
+    for _ in range(25):
+        _random_motion(model, data, rng)
+        if step_first:
+            mujoco.mj_step1(model, data)
+        s = fast.read_state()
+        p, q = slow.tcp_pose()
+        expected = {
+            "p_world_tcp": p, "q_world_tcp": q, "twist_tcp": slow.tcp_twist(),
+            "J": slow.jacobian(), "M": slow.mass_matrix(), "bias": slow.bias(), "q": slow.q(),
+            "dq": slow.dq(), "finger_q": slow.finger_q(), "finger_dq": slow.finger_dq(),
+        }  # fmt: skip
+        for name, value in expected.items():
+            np.testing.assert_array_equal(getattr(s, name), value, err_msg=name)
+        assert s.width == slow.width()
+        s_ref = slow.read_state()
+        for name in expected:
+            np.testing.assert_array_equal(getattr(s_ref, name), getattr(s, name), err_msg=name)
+    assert fast.read_state() is fast.read_state()  # one state object, refilled
+
+
+def test_read_state_quaternion_is_mju_mat2quat_on_every_branch(panda):
+    """The in-kernel mat2Quat takes each of MuJoCo's four branches with the same result."""
+    model, handles = panda
+    data = mujoco.MjData(model)
+    arm = Arm(model, data, handles, compiled=True)
+    arm.set_q(np.array(PANDA_Q_HOME))
+    tcp = model.site(handles.tcp_site).id
+    rng = np.random.default_rng(1)
+    branches = set()
+    for k in range(400):
+        axis = rng.normal(size=3)
+        angle = np.pi * (k % 4) / 3.0 + rng.uniform(-0.2, 0.2)  # angles near 0, pi/3, 2pi/3, pi
+        quat = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(quat, axis / np.linalg.norm(axis), angle)
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, quat)
+        data.site_xmat[tcp] = mat
+        expected = np.zeros(4)
+        mujoco.mju_mat2Quat(expected, mat)
+        np.testing.assert_array_equal(arm.read_state().q_world_tcp, expected)
+        trace_pos = mat[0] + mat[4] + mat[8] > 0
+        branches.add("w" if trace_pos else "xyz"[int(np.argmax(mat[[0, 4, 8]]))])
+    assert branches == {"w", "x", "y", "z"}
+
+
+def test_read_state_without_a_hand_and_with_gaps_in_the_dofs():
+    """An arm after another free body (dof addresses do not start at 0) and no fingers."""
+    spec = mujoco.MjSpec()
+    apply_physics_options(spec)
+    first = spec.worldbody.add_body(name="first", pos=[1.0, 1.0, 0.5])
+    first.add_freejoint()
+    first.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.05, 0, 0], mass=1.0)
+    handles = add_panda(spec, hand=None)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    fast = Arm(model, data, handles, compiled=True)
+    slow = Arm(model, data, handles, compiled=False)
+    rng = np.random.default_rng(2)
+    data.qpos[7:14] = _random_q(rng)
+    data.qvel[:] = rng.normal(0.0, 0.5, model.nv)
+    mujoco.mj_forward(model, data)
+    s = fast.read_state()
+    np.testing.assert_array_equal(s.J, slow.jacobian())
+    np.testing.assert_array_equal(s.M, slow.mass_matrix())
+    np.testing.assert_array_equal(s.twist_tcp, slow.tcp_twist())
+    np.testing.assert_array_equal(s.dq, slow.dq())
+    assert s.finger_q.shape == (0,) and s.width == 0.0
+
+
+def test_set_torque_compiled_equals_reference(panda):
+    model, handles = panda
+    rng = np.random.default_rng(3)
+    data_a, data_b = mujoco.MjData(model), mujoco.MjData(model)
+    fast = Arm(model, data_a, handles, compiled=True)
+    slow = Arm(model, data_b, handles, compiled=False)
+    tau_max = np.array(PANDA_TAU_MAX)
+    for _ in range(20):
+        tau = rng.normal(0.0, 1.5, 7) * tau_max  # about a third of them saturate
+        np.testing.assert_array_equal(fast.set_torque(tau), slow.set_torque(tau))
+        np.testing.assert_array_equal(data_a.ctrl, data_b.ctrl)
+    strided = np.repeat(rng.normal(0.0, 50.0, 7), 2)[::2]  # any float64 layout works
+    strided.flags.writeable = False
+    np.testing.assert_array_equal(fast.set_torque(strided), slow.set_torque(strided))
+    np.testing.assert_array_equal(fast.set_torque([1, 2, 3, 4, 5, 6, 7]), np.arange(1.0, 8.0))
+    ctrl_before = data_a.ctrl.copy()
+    for arm in (fast, slow):
+        with pytest.raises(InputError, match="expected finite torques"):
+            arm.set_torque(np.array([0, 0, np.inf, 0, 0, 0, 0.0]))
+        with pytest.raises(InputError, match="expected shape"):
+            arm.set_torque(np.zeros(6))
+    np.testing.assert_array_equal(data_a.ctrl, ctrl_before)  # nothing written

@@ -119,33 +119,44 @@ class GripperController:
             raise InputError(f"GripperController.step.grip_force_cmd_N: expected >= 0, got {F}")
         w = float(width)
         qd_l, qd_r = float(finger_qd[0]), float(finger_qd[1])
+        isfinite = math.isfinite
         if not (
-            math.isfinite(w)
-            and math.isfinite(qd_l)
-            and math.isfinite(qd_r)
-            and math.isfinite(float(finger_q[0]))
-            and math.isfinite(float(finger_q[1]))
-            and math.isfinite(F)
+            isfinite(w)
+            and isfinite(qd_l)
+            and isfinite(qd_r)
+            and isfinite(float(finger_q[0]))
+            and isfinite(float(finger_q[1]))
+            and isfinite(F)
         ):
             raise InputError(
                 f"GripperController.step: expected finite inputs, got width={w}, "
                 f"finger_q={finger_q!r}, finger_qd={finger_qd!r}, grip_force_cmd_N={F}"
             )
+        # The clips are written out: builtin min/max cost ~0.15 us a call here.
         f_max, v = self._f_max, self._v
         if F > 0.0:
-            F = min(F, f_max)
+            if F > f_max:
+                F = f_max
             k = F / v
-            # closing speed s = -qd, so v - s = v + qd
-            g_l = min(max(k * (v + qd_l), -f_max), F)
-            g_r = min(max(k * (v + qd_r), -f_max), F)
-            f_l = min(g_l, g_r + self.touch_force_N)
-            f_r = min(g_r, g_l + self.touch_force_N)
+            # closing speed s = -qd, so v - s = v + qd; g = clip(k (v + qd), -f_max, F)
+            g_l = k * (v + qd_l)
+            g_l = -f_max if g_l < -f_max else (F if g_l > F else g_l)
+            g_r = k * (v + qd_r)
+            g_r = -f_max if g_r < -f_max else (F if g_r > F else g_r)
+            f_l = g_r + self.touch_force_N  # f = min(g, g_other + F_touch)
+            f_l = f_l if f_l < g_l else g_l
+            f_r = g_l + self.touch_force_N
+            f_r = f_r if f_r < g_r else g_r
             return np.array([-f_l, -f_r])
-        v_open = v * min(1.0, max(0.0, self._w_max - w) / (2.0 * _D_SLOW_M))
+        gap = self._w_max - w
+        scale = (gap if gap > 0.0 else 0.0) / (2.0 * _D_SLOW_M)
+        v_open = v * (scale if scale < 1.0 else 1.0)
         k = self._k_open
+        c_l = k * (v_open - qd_l)
+        c_r = k * (v_open - qd_r)
         return np.array(
             [
-                min(max(k * (v_open - qd_l), -f_max), f_max),
-                min(max(k * (v_open - qd_r), -f_max), f_max),
+                -f_max if c_l < -f_max else (f_max if c_l > f_max else c_l),
+                -f_max if c_r < -f_max else (f_max if c_r > f_max else c_r),
             ]
         )

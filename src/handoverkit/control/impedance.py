@@ -75,6 +75,13 @@ mass matrix the unit-mass rule of the Franka example is the fallback
 :func:`task_inertia` regularises ``J M^-1 J^T + eps I``, which caps it at
 ``1 / eps``.
 
+**Speed.** :class:`ImpedanceController` runs every 1 ms. Its numpy path is the
+reference; with ``compiled`` (the default where numba imports) one numba
+kernel (:mod:`handoverkit.control._impedance_kernel`) computes the same tick,
+equal to rounding (it factors ``M`` and the Schur complement by Cholesky where
+the reference solves the KKT system by LU), and any input it does not take
+goes to the reference, so errors and their messages are the reference's.
+
 Frames and units: positions m, quaternions ``(w, x, y, z)`` world-from-body,
 twists ``[v; omega]`` (m/s, rad/s) and wrenches ``[f; tau]`` (N, N m) in the
 world frame, at the end-effector point; ``J`` (shape ``(6, n)``) maps joint
@@ -90,6 +97,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy.linalg.lapack import dgesv as _dgesv
 
+from handoverkit import jit
+from handoverkit.control import _impedance_kernel as _kernel
 from handoverkit.errors import ConfigError, InputError
 from handoverkit.party import Command
 from handoverkit.spatial import cross3, quat_error
@@ -146,6 +155,46 @@ def _mass(where: str, M: npt.ArrayLike, n: int) -> np.ndarray:
     if arr.shape != (n, n):
         raise InputError(f"{where}: M expected shape ({n}, {n}), got shape {arr.shape}")
     return arr
+
+
+_ABSENT = np.zeros(0)  # the kernel's "None" for a vector argument
+_ABSENT2 = np.zeros((0, 0))  # ... and for a matrix
+_F64 = np.dtype(np.float64)
+
+
+def _kernel_array(a: object, ndim: int) -> bool:
+    """Whether the kernel takes ``a`` as it is (the array type it was compiled for)."""
+    if type(a) is not np.ndarray or a.ndim != ndim or a.dtype is not _F64:
+        return False
+    flags = a.flags
+    return flags.c_contiguous and flags.writeable
+
+
+def _packing(state: tuple[np.ndarray, ...], n: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(x, offsets)`` when the arm-state arrays are views of one buffer ``x``.
+
+    ``state`` is ``(J, twist, p, q, bias, M, q_joints, dq)`` (absent ones are
+    ``_ABSENT``/``_ABSENT2``), C-contiguous float64 arrays in one buffer. The
+    kernel then takes ``x`` and the offsets (where each starts, -1 absent)
+    instead of eight arrays. ``None`` when they do not share one buffer or a
+    shape is not the expected one (the kernel takes them one by one then).
+    """
+    x = state[0].base
+    if not (type(x) is np.ndarray and _kernel_array(x, 1)):
+        return None
+    start = x.__array_interface__["data"][0]
+    offsets = []
+    for a, shape in zip(state, ((6, n), (6,), (3,), (4,), (n,), (n, n), (n,), (n,)), strict=True):
+        if a is _ABSENT or a is _ABSENT2:
+            offsets.append(-1)
+            continue
+        if not _kernel_array(a, len(shape)) or a.base is not x or a.shape != shape:
+            return None
+        o, r = divmod(a.__array_interface__["data"][0] - start, 8)
+        if r or o < 0 or o + a.size > x.size:
+            return None
+        offsets.append(o)
+    return x, np.array(offsets, dtype=np.intp)
 
 
 def _raise_nonfinite(where: str, named: tuple[tuple[str, object], ...]) -> None:
@@ -760,6 +809,11 @@ class ImpedanceController:
     Args:
         params: gains and limits.
         dt_s: control period, s (for the torque-rate limit).
+        compiled: run the numba kernel
+            (:mod:`handoverkit.control._impedance_kernel`; ``None``:
+            :data:`handoverkit.jit.ENABLED`) or the numpy reference. Both give
+            the same torques, attributes and errors; inputs the kernel does not
+            take (lists, other dtypes, bad values) always go to the reference.
 
     Attributes:
         damping_: damping used on the last tick ``(6,)``.
@@ -768,11 +822,20 @@ class ImpedanceController:
         mode_: ``"impedance"`` or ``"velocity"`` on the last tick.
     """
 
-    def __init__(self, params: ImpedanceParams | None = None, dt_s: float = 0.001) -> None:
+    def __init__(
+        self,
+        params: ImpedanceParams | None = None,
+        dt_s: float = 0.001,
+        *,
+        compiled: bool | None = None,
+    ) -> None:
         self.params = ImpedanceParams() if params is None else params
         if not (math.isfinite(dt_s) and dt_s > 0):
             raise ConfigError(f"ImpedanceController.dt_s: expected > 0, got {dt_s!r}")
         self.dt_s = float(dt_s)
+        self._compiled = jit.use_compiled(compiled)
+        if self._compiled:
+            _kernel.ready()
         p = self.params
         self._zeta = p.damping_ratio
         self._kv = np.array(p.velocity_gain)
@@ -785,9 +848,37 @@ class ImpedanceController:
         self._D = np.zeros(6)
         self._kkt = np.zeros((0, 0))
         self._rhs = np.zeros((0, 7))
-        self.damping_ = np.zeros(6)
-        self.lambda_diag_ = np.full(6, np.nan)
         self.mode_ = ""
+        # One buffer for the kernel (gains, outputs, posture target, last torque,
+        # scratch; layout in _impedance_kernel), sized for n joints by _setup.
+        # damping_ and lambda_diag_ read it on both paths.
+        self._ctrl = np.zeros(_kernel.ctrl_size(0))
+        c = self._ctrl
+        c[_kernel.ZETA] = self._zeta
+        c[_kernel.EPS] = self._eps
+        c[_kernel.K_NULL] = p.nullspace_stiffness
+        c[_kernel.D_NULL] = -1.0 if p.nullspace_damping is None else p.nullspace_damping
+        c[_kernel.DTAU] = -1.0 if self._dtau is None else self._dtau
+        c[_kernel.HAS_LIM] = float(self._tau_lim is not None)
+        c[_kernel.KV : _kernel.KV + 6] = self._kv
+        c[_kernel.OUT_LAM : _kernel.OUT_LAM + 6] = np.nan
+        # the posture target and last torque the kernel holds (views of _ctrl)
+        self._q_null_k: np.ndarray | None = None
+        self._tau_prev_k: np.ndarray | None = None
+        self._views: tuple[np.ndarray, np.ndarray] = (_ABSENT, _ABSENT)
+        # arrays the kernel took before (see _torque_compiled), and the packed arm state
+        self._state_in: tuple[object, ...] = (None,) * 8
+        self._packed: tuple[np.ndarray, np.ndarray | None] = (_ABSENT, None)
+
+    @property
+    def damping_(self) -> np.ndarray:
+        """Damping used on the last tick ``(6,)`` (a copy)."""
+        return self._ctrl[_kernel.OUT_D : _kernel.OUT_D + 6].copy()
+
+    @property
+    def lambda_diag_(self) -> np.ndarray:
+        """Diagonal of ``Lambda`` on the last tick ``(6,)``, NaN without ``M`` (a copy)."""
+        return self._ctrl[_kernel.OUT_LAM : _kernel.OUT_LAM + 6].copy()
 
     def reset(
         self, q_joints: npt.ArrayLike | None = None, tau_prev: npt.ArrayLike | None = None
@@ -821,6 +912,15 @@ class ImpedanceController:
         self._kkt.flat[n * (n + 7) :: n + 7] = -self._eps
         self._rhs = np.zeros((n + 6, 7))
         self._rhs[n:, 1:] = np.eye(6)
+        ctrl = np.zeros(_kernel.ctrl_size(n))
+        t = _kernel.TAIL
+        ctrl[:t] = self._ctrl[:t]
+        ctrl[_kernel.HAS_PREV] = ctrl[_kernel.HAS_Q_NULL] = 0.0
+        if self._tau_lim is not None:
+            ctrl[t : t + n] = self._tau_lim
+        self._ctrl = ctrl
+        self._views = (ctrl[t + n : t + 2 * n], ctrl[t + 2 * n : t + 3 * n])
+        self._q_null_k = self._tau_prev_k = None
         self._n = n
 
     def torque(
@@ -856,6 +956,114 @@ class ImpedanceController:
         Raises:
             InputError: bad shapes or non-finite values in the inputs or the command.
         """
+        if self._compiled:
+            tau = self._torque_compiled(J, twist, p, q, command, bias, M, q_joints, dq)
+            if tau is not None:
+                return tau
+        return self._torque_reference(J, twist, p, q, command, bias, M, q_joints, dq)
+
+    def _torque_compiled(
+        self,
+        J: npt.ArrayLike,
+        twist: npt.ArrayLike,
+        p: npt.ArrayLike,
+        q: npt.ArrayLike,
+        command: Command,
+        bias: npt.ArrayLike,
+        M: npt.ArrayLike | None,
+        q_joints: npt.ArrayLike | None,
+        dq: npt.ArrayLike | None,
+    ) -> np.ndarray | None:
+        """The kernel's tick, or ``None`` to run the reference (nothing changed then).
+
+        The arm's state arrays are usually the same objects every tick (an
+        arm's state buffers): new ones are looked at once, to size the
+        controller and to see whether they share one buffer (then the kernel
+        takes that buffer and eight offsets). Numba checks every argument's
+        type on each call; one the kernel was not compiled for raises
+        ``TypeError`` (see ``_impedance_kernel.ready``), and the kernel checks
+        shapes and values itself.
+        """
+        if M is None:
+            M = _ABSENT2
+        if q_joints is None or dq is None:
+            q_joints = dq = _ABSENT
+        st = self._state_in
+        if not (
+            J is st[0] and twist is st[1] and p is st[2] and q is st[3] and bias is st[4]
+            and M is st[5] and q_joints is st[6] and dq is st[7] and self._n is not None
+        ):  # fmt: skip
+            if not self._take_state((J, twist, p, q, bias, M, q_joints, dq)):
+                return None
+            st = self._state_in
+        D_cmd = command.damping
+        cmd = (
+            command.stiffness, _ABSENT if D_cmd is None else D_cmd, command.wrench_ff,
+            command.twist_target, command.p_world_target, command.q_world_target,
+        )  # fmt: skip
+        if self._q_null is not self._q_null_k or self._tau_prev is not self._tau_prev_k:
+            self._sync_state()
+        tau = np.empty(self._n)  # type: ignore[arg-type]
+        x, offsets = self._packed
+        try:
+            if offsets is None:
+                status = _kernel.impedance_torque(*st, *cmd, self._ctrl, tau)
+            else:
+                status = _kernel.impedance_torque_packed(x, offsets, *cmd, self._ctrl, tau)
+        except TypeError:  # an argument of a type the kernel was not compiled for
+            return None
+        if status == _kernel.FALLBACK:
+            return None
+        if self._q_null is None and q_joints is not _ABSENT:  # the kernel stored q_joints
+            self._q_null = self._q_null_k = self._views[0]
+        if self._dtau is not None:  # ... and this torque
+            self._tau_prev = self._tau_prev_k = self._views[1]
+        self.mode_ = "impedance" if status == _kernel.IMPEDANCE else "velocity"
+        return tau
+
+    def _take_state(self, state: tuple[np.ndarray, ...]) -> bool:
+        """Accept new arm-state arrays for the kernel (see :meth:`_torque_compiled`)."""
+        J = state[0]
+        if type(J) is not np.ndarray or J.ndim != 2 or J.shape[0] != 6 or J.shape[1] < 1:
+            return False
+        n = J.shape[1]
+        if self._n != n:
+            self._setup(n)
+        self._state_in = state
+        packed = _packing(state, n)
+        self._packed = (_ABSENT, None) if packed is None else packed
+        return True
+
+    def _sync_state(self) -> None:
+        """Copy a posture target or last torque set outside the kernel into its buffer."""
+        ctrl = self._ctrl
+        q_view, prev_view = self._views
+        if self._q_null is not self._q_null_k:  # reset(), _setup() or the reference set it
+            if self._q_null is not None:
+                q_view[:] = self._q_null
+                self._q_null = q_view
+            ctrl[_kernel.HAS_Q_NULL] = float(self._q_null is not None)
+            self._q_null_k = self._q_null
+        if self._tau_prev is not self._tau_prev_k:
+            if self._tau_prev is not None:
+                prev_view[:] = self._tau_prev
+                self._tau_prev = prev_view
+            ctrl[_kernel.HAS_PREV] = float(self._tau_prev is not None)
+            self._tau_prev_k = self._tau_prev
+
+    def _torque_reference(
+        self,
+        J: npt.ArrayLike,
+        twist: npt.ArrayLike,
+        p: npt.ArrayLike,
+        q: npt.ArrayLike,
+        command: Command,
+        bias: npt.ArrayLike,
+        M: npt.ArrayLike | None,
+        q_joints: npt.ArrayLike | None,
+        dq: npt.ArrayLike | None,
+    ) -> np.ndarray:
+        """The numpy reference of :meth:`torque` (validates and names every bad input)."""
         where = "ImpedanceController.torque"
         J = _jac(where, J)
         n = J.shape[1]
@@ -892,11 +1100,12 @@ class ImpedanceController:
                 rhs = self._rhs
                 rhs[:n, 0] = 0.0 if tau0 is None else tau0
                 x = _solve(where, _kkt_matrix(J, M, self._eps, self._kkt), rhs)
-                self.lambda_diag_ = -x[n:, 1:].diagonal()
+                lam = self._ctrl[_kernel.OUT_LAM : _kernel.OUT_LAM + 6]
+                np.negative(x[n:, 1:].diagonal(), out=lam)
                 if tau0 is not None:
                     mu = x[n:, 0]
-            elif not np.isnan(self.lambda_diag_[0]):
-                self.lambda_diag_ = np.full(6, np.nan)
+            else:
+                self._ctrl[_kernel.OUT_LAM : _kernel.OUT_LAM + 6] = np.nan
 
             D = self._D
             if command.damping is not None:
@@ -906,12 +1115,12 @@ class ImpedanceController:
                         f"{where}: command.damping expected >= 0 on every axis, got {D!r}"
                     )
             else:
-                np.multiply(K, self.lambda_diag_ if M is not None else 1.0, out=D)
+                np.multiply(K, lam if M is not None else 1.0, out=D)
                 np.sqrt(D, out=D)
                 D *= 2.0 * self._zeta
                 free = K == 0.0
                 D[free] = self._kv[free]
-            self.damping_ = D.copy()
+            self._ctrl[_kernel.OUT_D : _kernel.OUT_D + 6] = D
 
             wrench = D * (twist_d - twist)
             wrench += wrench_ff

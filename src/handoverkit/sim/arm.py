@@ -5,6 +5,9 @@
 binds those names to a ``(model, data)`` pair once, resolving qpos/qvel/dof
 addresses, actuator, site and sensor ids, and preallocating the Jacobian and
 mass-matrix buffers, so its per-tick methods run at 1 kHz without name lookups.
+:meth:`Arm.read_state` reads everything a control law needs in one call (a
+numba kernel that repeats MuJoCo's own arithmetic, bit for bit) into one
+reused buffer, :class:`ArmState`.
 
 Timing convention. Everything except :meth:`Arm.q` / :meth:`Arm.dq` reads
 quantities MuJoCo computed in the last ``mj_forward`` / ``mj_step1``
@@ -34,6 +37,7 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from handoverkit import jit
 from handoverkit.errors import ConfigError, InputError, NotAvailableError, require_finite
 
 if TYPE_CHECKING:
@@ -149,6 +153,292 @@ def ft_wrench_tool_on_arm(
     return -out
 
 
+@dataclass(frozen=True, eq=False)
+class ArmState:
+    """What the 1 kHz control law reads of the arm, in buffers :meth:`Arm.read_state` fills.
+
+    The same object, with the same arrays, comes back from every
+    :meth:`Arm.read_state` call of one arm, overwritten in place: copy what you
+    keep. The values are those of the per-quantity methods of :class:`Arm`
+    (named below), from the last ``mj_step1`` / ``mj_forward``.
+
+    Attributes:
+        p_world_tcp: TCP position ``(3,)``, m (:meth:`Arm.tcp_pose`).
+        q_world_tcp: TCP orientation ``(w, x, y, z)`` ``(4,)`` (:meth:`Arm.tcp_pose`).
+        twist_tcp: TCP twist ``[v; omega]`` ``(6,)``, m/s, rad/s (:meth:`Arm.tcp_twist`).
+        J: TCP Jacobian ``(6, n)`` (:meth:`Arm.jacobian`).
+        M: joint-space inertia ``(n, n)``, kg m^2 (:meth:`Arm.mass_matrix`).
+        bias: gravity and Coriolis torques ``(n,)``, N m (:meth:`Arm.bias`).
+        q: joint positions ``(n,)``, rad (:meth:`Arm.q`).
+        dq: joint velocities ``(n,)``, rad/s (:meth:`Arm.dq`).
+        finger_q: finger openings ``(2,)``, m (:meth:`Arm.finger_q`; ``(0,)`` without a hand).
+        finger_dq: finger opening speeds ``(2,)``, m/s (:meth:`Arm.finger_dq`).
+    """
+
+    p_world_tcp: np.ndarray
+    q_world_tcp: np.ndarray
+    twist_tcp: np.ndarray
+    J: np.ndarray
+    M: np.ndarray
+    bias: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    finger_q: np.ndarray
+    finger_dq: np.ndarray
+
+    @property
+    def width(self) -> float:
+        """Distance between the pads' inner faces, m (:meth:`Arm.width`)."""
+        fq = self.finger_q
+        return float(fq[0] + fq[1]) if fq.shape[0] == 2 else float(fq.sum())
+
+
+def _new_state(n: int, n_fingers: int) -> tuple[ArmState, np.ndarray]:
+    """An :class:`ArmState` whose arrays are views of one buffer, and that buffer.
+
+    Layout: ``p (3), quat (4), twist (6), J (6 n), M (n n), bias, q, dq (n each),
+    finger_q, finger_dq (n_fingers each)``, the order :func:`_gather_state` writes.
+    """
+    buf = np.zeros(13 + 6 * n + n * n + 3 * n + 2 * n_fingers)
+    o = 13 + 6 * n + n * n
+    state = ArmState(
+        p_world_tcp=buf[0:3],
+        q_world_tcp=buf[3:7],
+        twist_tcp=buf[7:13],
+        J=buf[13 : 13 + 6 * n].reshape(6, n),
+        M=buf[13 + 6 * n : o].reshape(n, n),
+        bias=buf[o : o + n],
+        q=buf[o + n : o + 2 * n],
+        dq=buf[o + 2 * n : o + 3 * n],
+        finger_q=buf[o + 3 * n : o + 3 * n + n_fingers],
+        finger_dq=buf[o + 3 * n + n_fingers :],
+    )
+    return state, buf
+
+
+@jit.njit
+def _gather_state(span: np.ndarray, idx: np.ndarray, out: np.ndarray) -> None:
+    """Fill an :class:`ArmState`'s buffer from ``data``, one read per number.
+
+    Args:
+        span: one float64 view over the ``data`` fields it reads (see
+            :func:`_data_span`); every position below is an offset into it.
+        idx: ``(n, n_f, site_xpos, site_xmat, cvel, subtree_com)`` (the TCP
+            site's rows, its body's ``cvel`` row and its tree root's
+            ``subtree_com`` row), then per arm joint its ``qpos``, ``qvel``,
+            ``qfrc_bias`` and ``cdof`` row (-1: the joint does not move the TCP),
+            then the ``(n, n)`` arm block of ``M`` (-1: a structural zero), then the
+            fingers' ``qpos`` and ``qvel``.
+        out: the buffer, laid out as :func:`_new_state` says.
+
+    The arithmetic is MuJoCo's own, so the result is bit-identical to the
+    per-quantity methods: the quaternion is ``mju_mat2Quat`` (largest component
+    first, then ``mju_normalize4``); the Jacobian is ``mj_jac``'s (rotation
+    rows ``cdof[:3]``, translation rows ``cdof[3:] + cdof[:3] x (p - c)`` with
+    ``c`` the root's ``subtree_com``); ``M`` is ``mj_fullM``'s copy of the sparse
+    ``data.M``; the twist is ``mj_objectVelocity``'s (the body's ``cvel``
+    ``[omega; v]`` at ``c``, moved to the site: ``v - (p - c) x omega``),
+    written as ``[v; omega]``.
+    """
+    n, nf = idx[0], idx[1]
+    sx, sm, cv, sc = idx[2], idx[3], idx[4], idx[5]
+    iq, iv, ib, ic, im = 6, 6 + n, 6 + 2 * n, 6 + 3 * n, 6 + 4 * n
+    ifq = im + n * n
+    oj, om = 13, 13 + 6 * n
+    ob = om + n * n
+    # position; orientation as mju_mat2Quat
+    px, py, pz = span[sx], span[sx + 1], span[sx + 2]
+    out[0], out[1], out[2] = px, py, pz
+    m0, m1, m2 = span[sm], span[sm + 1], span[sm + 2]
+    m3, m4, m5 = span[sm + 3], span[sm + 4], span[sm + 5]
+    m6, m7, m8 = span[sm + 6], span[sm + 7], span[sm + 8]
+    if m0 + m4 + m8 > 0:
+        w = 0.5 * math.sqrt(1 + m0 + m4 + m8)
+        x = 0.25 * (m7 - m5) / w
+        y = 0.25 * (m2 - m6) / w
+        z = 0.25 * (m3 - m1) / w
+    elif m0 > m4 and m0 > m8:
+        x = 0.5 * math.sqrt(1 + m0 - m4 - m8)
+        w = 0.25 * (m7 - m5) / x
+        y = 0.25 * (m1 + m3) / x
+        z = 0.25 * (m2 + m6) / x
+    elif m4 > m8:
+        y = 0.5 * math.sqrt(1 - m0 + m4 - m8)
+        w = 0.25 * (m2 - m6) / y
+        x = 0.25 * (m1 + m3) / y
+        z = 0.25 * (m5 + m7) / y
+    else:
+        z = 0.5 * math.sqrt(1 - m0 - m4 + m8)
+        w = 0.25 * (m3 - m1) / z
+        x = 0.25 * (m2 + m6) / z
+        y = 0.25 * (m5 + m7) / z
+    nrm = math.sqrt(w * w + x * x + y * y + z * z)  # mju_normalize4
+    if nrm < 1e-15:
+        w, x, y, z = 1.0, 0.0, 0.0, 0.0
+    elif abs(nrm - 1.0) > 1e-15:
+        s = 1.0 / nrm
+        w, x, y, z = w * s, x * s, y * s, z * s
+    out[3], out[4], out[5], out[6] = w, x, y, z
+    # twist: cvel moved from subtree_com[root] to the site
+    dx, dy, dz = px - span[sc], py - span[sc + 1], pz - span[sc + 2]
+    ox, oy, oz = span[cv], span[cv + 1], span[cv + 2]
+    out[7] = span[cv + 3] - (dy * oz - dz * oy)
+    out[8] = span[cv + 4] - (dz * ox - dx * oz)
+    out[9] = span[cv + 5] - (dx * oy - dy * ox)
+    out[10], out[11], out[12] = ox, oy, oz
+    # joints: Jacobian columns, mass-matrix block, bias, q, dq
+    for i in range(n):
+        c = idx[ic + i]
+        if c >= 0:
+            ax, ay, az = span[c], span[c + 1], span[c + 2]
+            out[oj + i] = span[c + 3] + (ay * dz - az * dy)
+            out[oj + n + i] = span[c + 4] + (az * dx - ax * dz)
+            out[oj + 2 * n + i] = span[c + 5] + (ax * dy - ay * dx)
+            out[oj + 3 * n + i] = ax
+            out[oj + 4 * n + i] = ay
+            out[oj + 5 * n + i] = az
+        else:
+            for k in range(6):
+                out[oj + k * n + i] = 0.0
+        for j in range(n):
+            k = idx[im + i * n + j]
+            out[om + i * n + j] = span[k] if k >= 0 else 0.0
+        out[ob + i] = span[idx[ib + i]]
+        out[ob + n + i] = span[idx[iq + i]]
+        out[ob + 2 * n + i] = span[idx[iv + i]]
+    of = ob + 3 * n
+    for i in range(nf):
+        out[of + i] = span[idx[ifq + i]]
+        out[of + nf + i] = span[idx[ifq + nf + i]]
+
+
+_SPAN_FIELDS = ("qpos", "qvel", "qfrc_bias", "site_xpos", "site_xmat", "cvel", "subtree_com")
+_SPAN_FIELDS += ("cdof", "M")
+
+
+def _data_span(data: mujoco.MjData) -> tuple[np.ndarray, dict[str, int]] | None:
+    """One float64 view over the ``data`` fields :func:`_gather_state` reads.
+
+    MuJoCo allocates them in one buffer; the view starts at the lowest of them
+    and each field's offset in it is returned. ``None`` when a field is not a
+    C-contiguous float64 array 8-byte aligned to the others (the per-quantity
+    path then runs).
+    """
+    fields = {name: getattr(data, name) for name in _SPAN_FIELDS}
+    addr: dict[str, int] = {}
+    for name, arr in fields.items():
+        if arr.dtype != np.float64 or not arr.flags.c_contiguous:
+            return None
+        addr[name] = int(arr.__array_interface__["data"][0])
+    first = min(addr, key=lambda k: addr[k])
+    lo = addr[first]
+    hi = max(addr[k] + fields[k].nbytes for k in fields)
+    if any((a - lo) % 8 for a in addr.values()):
+        return None
+    span = np.lib.stride_tricks.as_strided(fields[first], shape=((hi - lo) // 8,), strides=(8,))
+    return span, {k: (a - lo) // 8 for k, a in addr.items()}
+
+
+def _state_index(
+    model: mujoco.MjModel,
+    offsets: dict[str, int],
+    tcp: int,
+    qadr: Sequence[int],
+    dadr: Sequence[int],
+    fq: Sequence[int],
+    fd: Sequence[int],
+) -> np.ndarray:
+    """The ``idx`` argument of :func:`_gather_state` (static: topology and sparsity)."""
+    n = len(dadr)
+    body = int(model.site_bodyid[tcp])
+    root = int(model.body_rootid[body])
+    # the dofs that move the site: mj_jac's walk up the dof tree
+    chain: set[int] = set()
+    b = body
+    while b and not model.body_dofnum[b]:
+        b = int(model.body_parentid[b])
+    if b:
+        i = int(model.body_dofadr[b] + model.body_dofnum[b] - 1)
+        while i >= 0:
+            chain.add(i)
+            i = int(model.dof_parentid[i])
+    # data.M is the lower triangle in CSR form: row r holds columns colind[rowadr[r]:...]
+    csr: dict[tuple[int, int], int] = {}
+    for r in range(model.nv):
+        a = int(model.M_rowadr[r])
+        for k in range(a, a + int(model.M_rownnz[r])):
+            c = int(model.M_colind[k])
+            csr[(r, c)] = csr[(c, r)] = k
+    o = offsets
+    M_block = [
+        o["M"] + csr[(r, c)] if (r, c) in csr else -1 for r in dadr for c in dadr
+    ]  # fmt: skip
+    return np.array(
+        [
+            n, len(fq), o["site_xpos"] + 3 * tcp, o["site_xmat"] + 9 * tcp,
+            o["cvel"] + 6 * body, o["subtree_com"] + 3 * root,
+            *(o["qpos"] + a for a in qadr), *(o["qvel"] + a for a in dadr),
+            *(o["qfrc_bias"] + a for a in dadr),
+            *(o["cdof"] + 6 * a if a in chain else -1 for a in dadr),
+            *M_block, *(o["qpos"] + a for a in fq), *(o["qvel"] + a for a in fd),
+        ],
+        dtype=np.intp,
+    )  # fmt: skip
+
+
+@jit.njit
+def _clip_torque(
+    tau: np.ndarray, tau_max: np.ndarray, ctrl: np.ndarray, act: np.ndarray, out: np.ndarray
+) -> bool:
+    """``out = clip(tau, -tau_max, tau_max)``, written to ``ctrl[act]``, for finite ``tau``.
+
+    Returns ``False``, having written nothing, when the sum of ``tau`` is not
+    finite (the reference's test for NaN and inf).
+    """
+    s = 0.0
+    for i in range(tau.shape[0]):
+        s += tau[i]
+    if not math.isfinite(s):
+        return False
+    for i in range(tau.shape[0]):
+        v = min(max(tau[i], -tau_max[i]), tau_max[i])
+        out[i] = v
+        ctrl[act[i]] = v
+    return True
+
+
+_arm_kernels_ready = False
+
+
+def _warm_up_arm() -> None:
+    """Compile (or load) the arm's kernels once per process, then freeze their types.
+
+    :func:`_clip_torque` gets the torque as the controller hands it over (C
+    order) and as any other float64 vector (any layout, read-only), which
+    every 1-D float64 array converts to; so ``set_torque`` needs no layout
+    checks and nothing compiles inside the loop.
+    """
+    global _arm_kernels_ready
+    if _arm_kernels_ready:
+        return
+    n = 7
+    idx = np.zeros(6 + 4 * n + n * n + 4, dtype=np.intp)
+    idx[0], idx[1] = n, 2
+    _gather_state(np.zeros(64), idx, _new_state(n, 2)[1])
+    act = np.arange(n, dtype=np.intp)
+    strided = np.zeros(2 * n)[::2]
+    strided.flags.writeable = False
+    for tau in (np.zeros(n), strided):
+        _clip_torque(tau, np.ones(n), np.zeros(n), act, np.empty(n))
+    for kernel in (_gather_state, _clip_torque):
+        if hasattr(kernel, "disable_compile"):  # a numba dispatcher
+            kernel.disable_compile()
+    _arm_kernels_ready = True
+
+
+jit.on_warm_up(_warm_up_arm)
+
+
 class Arm:
     """One arm (and hand) of a compiled model, bound to its ``(model, data)``.
 
@@ -156,13 +446,23 @@ class Arm:
         model: compiled model.
         data: its data (the live simulation state; :meth:`ik` never touches it).
         handles: names from the builder.
+        compiled: :meth:`read_state` and :meth:`set_torque` run numba kernels
+            (``None``: :data:`handoverkit.jit.ENABLED`), or the per-quantity
+            methods and numpy; both give the same numbers, bit for bit.
 
     Raises:
         ConfigError: a named element is missing, or an arm joint is not a
             hinge or slide joint.
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, handles: ArmHandles) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        handles: ArmHandles,
+        *,
+        compiled: bool | None = None,
+    ) -> None:
         self.model = model
         self.data = data
         self.handles = handles
@@ -239,6 +539,21 @@ class Arm:
         self._quat = np.zeros(4)
         self._vel = np.zeros(6)
         self._ik_data: mujoco.MjData | None = None
+        # read_state: one ArmState, refilled every tick
+        self._compiled = jit.use_compiled(compiled)
+        if self._compiled:
+            _warm_up_arm()
+        self._state, self._state_buf = _new_state(n, self._fq.size)
+        span = _data_span(data) if self._compiled else None
+        self._span = None if span is None else span[0]
+        if span is not None:
+            self._state_idx = _state_index(
+                model, span[1], self._tcp, [int(model.jnt_qposadr[j]) for j in jids],
+                cols.tolist(), self._fq.tolist(), self._fd.tolist(),
+            )  # fmt: skip
+        self._ctrl = data.ctrl
+        self._fa_pair = (int(self._fa[0]), int(self._fa[1])) if self._fa.size == 2 else None
+        self._act_idx = np.arange(model.nu, dtype=np.intp)[self._act]
 
     # ----------------------------------------------------------------- state
     @property
@@ -306,6 +621,31 @@ class Arm:
         """
         return self.data.qfrc_bias[self._dadr].copy()
 
+    def read_state(self) -> ArmState:
+        """Everything the control law reads this tick, in one call (no allocation).
+
+        Equal to calling :meth:`tcp_pose`, :meth:`tcp_twist`, :meth:`jacobian`,
+        :meth:`mass_matrix`, :meth:`bias`, :meth:`q`, :meth:`dq`,
+        :meth:`finger_q` and :meth:`finger_dq`, with the same timing convention.
+
+        Returns:
+            This arm's :class:`ArmState`, overwritten in place on every call.
+        """
+        st = self._state
+        if self._span is not None:
+            _gather_state(self._span, self._state_idx, self._state_buf)
+            return st
+        st.p_world_tcp[:], st.q_world_tcp[:] = self.tcp_pose()
+        st.twist_tcp[:] = self.tcp_twist()
+        st.J[:] = self.jacobian()
+        st.M[:] = self.mass_matrix()
+        st.bias[:] = self.bias()
+        st.q[:] = self.q()
+        st.dq[:] = self.dq()
+        st.finger_q[:] = self.finger_q()
+        st.finger_dq[:] = self.finger_dq()
+        return st
+
     # -------------------------------------------------------------- commands
     def set_torque(self, tau: np.ndarray) -> np.ndarray:
         """Command joint torques, clipped to the torque limits.
@@ -322,6 +662,11 @@ class Arm:
         tau = np.asarray(tau, dtype=float)
         if tau.shape != (self.n_joints,):
             raise InputError(f"Arm.set_torque: expected shape ({self.n_joints},), got {tau.shape}")
+        if self._compiled:  # any float64 layout converts (see _warm_up_arm)
+            out = np.empty(self.n_joints)
+            if _clip_torque(tau, self.tau_max, self._ctrl, self._act_idx, out):
+                return out
+            raise InputError(f"Arm.set_torque: expected finite torques, got {tau!r}")
         if not math.isfinite(float(tau.sum())):  # NaN and inf propagate into the sum
             raise InputError(f"Arm.set_torque: expected finite torques, got {tau!r}")
         # np.minimum/maximum: np.clip's Python wrapper costs several us per call.
@@ -384,13 +729,19 @@ class Arm:
                 f"Arm.set_finger_forces: arm {self.handles.prefix!r} has no hand"
             )
         ctrl = np.asarray(ctrl, dtype=float)
-        if ctrl.shape != (2,) or not math.isfinite(float(ctrl[0] + ctrl[1])):
+        if ctrl.shape != (2,):
             raise InputError(f"Arm.set_finger_forces: expected 2 finite forces, got {ctrl!r}")
-        f = self._f_max
-        self.data.ctrl[self._fa] = (
-            min(max(float(ctrl[0]), -f), f),
-            min(max(float(ctrl[1]), -f), f),
-        )
+        c0, c1 = ctrl.tolist()
+        if not math.isfinite(c0 + c1):
+            raise InputError(f"Arm.set_finger_forces: expected 2 finite forces, got {ctrl!r}")
+        f = self._f_max  # clip to [-f, f] (builtin min/max cost ~0.15 us a call)
+        c0 = -f if c0 < -f else (f if c0 > f else c0)
+        c1 = -f if c1 < -f else (f if c1 > f else c1)
+        if self._fa_pair is None:
+            self.data.ctrl[self._fa] = (c0, c1)
+        else:
+            self._ctrl[self._fa_pair[0]] = c0
+            self._ctrl[self._fa_pair[1]] = c1
 
     def set_width(self, width_m: float, *, forward: bool = True) -> None:
         """Place both fingers symmetrically at ``width_m`` at rest (initial placement).

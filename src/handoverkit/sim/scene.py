@@ -80,21 +80,13 @@ class Scene:
     def apply_robot_command(self, cmd: Command) -> np.ndarray:
         """Impedance law + gripper law -> actuator controls; returns the joint torques."""
         arm = self.arm
-        p, q = arm.tcp_pose()
+        s = arm.read_state()  # pose, twist, J, M, bias, q, dq, fingers: one buffer, one call
         tau = self.impedance.torque(
-            arm.jacobian(),
-            arm.tcp_twist(),
-            p,
-            q,
-            cmd,
-            arm.bias(),
-            M=arm.mass_matrix(),
-            q_joints=arm.q(),
-            dq=arm.dq(),
+            s.J, s.twist_tcp, s.p_world_tcp, s.q_world_tcp, cmd, s.bias, s.M, s.q, s.dq
         )
         tau = arm.set_torque(tau)
-        ctrl = self.gripper.step(arm.width(), arm.finger_q(), arm.finger_dq(), cmd.grip_force_N)
-        arm.set_finger_forces(ctrl)
+        grip = self.gripper.step(s.width, s.finger_q, s.finger_dq, cmd.grip_force_N)
+        arm.set_finger_forces(grip)
         return tau
 
     # -- human --------------------------------------------------------------

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from handoverkit import jit
 from handoverkit.errors import ConfigError, InputError
+from handoverkit.estimation import handover_pose as hp
 from handoverkit.estimation.handover_pose import (
     HandoverPoseParams,
     HandoverPosePredictor,
@@ -16,6 +18,8 @@ from handoverkit.estimation.handover_pose import (
     rollout_linear_ds,
 )
 from handoverkit.motion.minimum_jerk import minimum_jerk
+
+needs_numba = pytest.mark.skipif(not jit.ENABLED, reason=jit.REASON)
 
 RATE_HZ = 120.0
 LATENCY_S = 0.010
@@ -251,3 +255,117 @@ def test_bad_params_raise_config_error(field: str, value: object) -> None:
 def test_default_params() -> None:
     p = HandoverPoseParams()
     assert p.sg_samples == 9 and p.window_s == 0.3 and p.horizon_s == 3.0
+
+
+# --------------------------------------------------------------------------- compiled kernels
+
+
+def _kernel_path(t: np.ndarray, x: np.ndarray, p: HandoverPoseParams, gain=None, rate=np.nan):
+    times = rollout_linear_ds(
+        LinearDSFit(-np.eye(3), np.zeros(3), np.zeros(3)), p.horizon_s, p.rollout_dt_s
+    )[0]
+    gain = np.empty(times.size) if gain is None else gain
+    path = np.empty((times.size, 3))
+    args = (p.sg_samples, p.sg_order, p.ridge_m, p.min_rate_hz, p.speed_deadband_mps)
+    ref, point = np.array([0.3, 0.1, 0.9]), np.empty(3)
+    rate, t_closest = hp._fit_rollout_kernel(t, x, *args, times, gain, rate, path, *ref, point)
+    p_ref, _ = closest_point_on_path(times, path, ref)
+    np.testing.assert_allclose(point, p_ref, rtol=1e-12, atol=1e-15)
+    # On a flattened-out path (a stopped hand) the time is ill-conditioned: the path
+    # passes the same point then (see test_compiled_predictor_equals_the_numpy_reference).
+    at = [np.interp(t_closest, times, path[:, i]) for i in range(3)]
+    np.testing.assert_allclose(at, p_ref, rtol=0.0, atol=1e-9)
+    return times, path, gain, rate
+
+
+@needs_numba
+@pytest.mark.parametrize("order", [1, 2, 3])
+def test_fit_and_rollout_kernel_equals_the_numpy_reference(order: int) -> None:
+    """Random windows (jittered stamps, 9 to 36 samples): moving, stopped (the dead-band),
+    contracting fast (the rate unclipped) and slow (clipped at min_rate_hz)."""
+    rng = np.random.default_rng(order)
+    p = HandoverPoseParams(sg_order=order)
+    n_rate = {True: 0, False: 0}
+    for trial in range(40):
+        n = int(rng.integers(p.sg_samples, 37))
+        t = np.cumsum(rng.uniform(0.6, 1.4, n)) / RATE_HZ
+        kind = trial % 4
+        if kind == 0:  # an exponential approach: an unclipped rate
+            x = TARGET + rng.normal(0.0, 0.4, 3) * np.exp(-t / rng.uniform(0.1, 0.5))[:, None]
+        elif kind == 1:  # a stopped hand: the speed is inside the dead-band
+            x = np.broadcast_to(TARGET, (n, 3)).copy()
+        elif kind == 2:  # constant velocity: the rate sits on its bound
+            x = TARGET + np.outer(t, rng.normal(0.0, 0.5, 3))
+        else:  # noise only
+            x = TARGET + rng.normal(0.0, 0.01, (n, 3))
+        x = x + rng.normal(0.0, NOISE_M, (n, 3))
+        times, ref = rollout_linear_ds(fit_linear_ds(t, x, p), p.horizon_s, p.rollout_dt_s)
+        k_times, path, gain, rate = _kernel_path(t, x, p)
+        np.testing.assert_array_equal(k_times, times)
+        np.testing.assert_allclose(path, ref, rtol=1e-10, atol=1e-12)
+        n_rate[rate == -p.min_rate_hz] += 1
+        # The cached gains of the same rate give the same path.
+        _, again, _, _ = _kernel_path(t, x, p, gain=gain, rate=rate)
+        np.testing.assert_array_equal(again, path)
+    assert n_rate[True] > 5 and n_rate[False] > 5
+
+
+@needs_numba
+def test_closest_point_kernel_equals_the_numpy_reference() -> None:
+    rng = np.random.default_rng(5)
+    times = np.linspace(0.0, 3.0, 301)
+    out = np.empty(3)
+    for trial in range(60):
+        if trial % 3 == 0:  # a stopped hand: every point the same (zero-length segments)
+            path = np.broadcast_to(rng.normal(0.0, 1.0, 3), (301, 3)).copy()
+        else:
+            path = np.cumsum(rng.normal(0.0, 0.01, (301, 3)), axis=0)
+        for ref in (rng.normal(0.0, 0.5, 3), path[0] - 0.1, path[-1] + 0.1, path[150]):
+            p_ref, t_ref = closest_point_on_path(times, path, ref)
+            t_k = hp._closest_kernel(times, path, *ref.tolist(), out)
+            np.testing.assert_allclose(out, p_ref, rtol=1e-12, atol=1e-15)
+            assert t_k == pytest.approx(t_ref, rel=1e-12, abs=1e-15)
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", [0, 1])
+def test_compiled_predictor_equals_the_numpy_reference(seed: int) -> None:
+    """A minimum-jerk reach with noise, bad samples, a tracking gap and a long
+    stream (the window buffer wraps), predicted at 1 kHz from a moving reference."""
+    rng = np.random.default_rng(seed)
+    preds = [HandoverPosePredictor(compiled=c) for c in (True, False)]
+    assert [p.compiled for p in preds] == [True, False]
+    t_track = np.arange(0.0, 4.0, 1.0 / RATE_HZ)
+    t_track[300:] += 0.3  # a gap: the window restarts
+    meas = _min_jerk_hand(t_track % 1.6) + rng.normal(0.0, NOISE_M, (t_track.size, 3))
+    meas[rng.choice(t_track.size, 10, replace=False)] = np.nan
+    k, n_valid, n_same_t = 0, 0, 0
+    for t in np.arange(0.0, 4.3, 0.001):
+        while k < t_track.size and t_track[k] <= t - LATENCY_S:
+            used = [p.update(t_track[k], meas[k]) for p in preds]
+            assert used[0] == used[1] and preds[0].last_flag == preds[1].last_flag
+            k += 1
+        ref = ROBOT + 0.05 * np.sin(t) * AWAY
+        a, b = (p.predict(ref) for p in preds)
+        np.testing.assert_allclose(a.p_world, b.p_world, rtol=1e-10, atol=1e-12)
+        assert not a.p_world.flags.writeable
+        if a.valid:
+            # Where the rollout has flattened out (the hand all but stopped), points
+            # 1e-8 m apart are equally close and the time of the closest one is
+            # ill-conditioned: check that the reference passes the point then.
+            path_t, path = preds[1]._path_t, preds[1]._path
+            at = [np.interp(a.t_ahead_s, path_t, path[:, i]) for i in range(3)]
+            np.testing.assert_allclose(at, b.p_world, rtol=0.0, atol=1e-9)
+            n_same_t += a.t_ahead_s == pytest.approx(b.t_ahead_s, rel=1e-10, abs=1e-12)
+        else:
+            assert a.t_ahead_s == b.t_ahead_s == 0.0
+        assert (a.valid, a.converged, a.n_samples) == (b.valid, b.converged, b.n_samples)
+        n_valid += a.valid
+    assert preds[0].n_rejected == preds[1].n_rejected == 10
+    # The times differ only on the flat tails of stopped-hand rollouts (about 5 %).
+    assert n_valid > 3000 and n_same_t > 0.9 * n_valid
+
+
+def test_full_matrix_runs_the_reference() -> None:
+    assert not HandoverPosePredictor(HandoverPoseParams(isotropic=False), compiled=None).compiled
+    assert HandoverPosePredictor(compiled=False).compiled is False

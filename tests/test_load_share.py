@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from handoverkit import jit
 from handoverkit.errors import ConfigError, HandoverError, InputError, PhysicsError, SensorError
 from handoverkit.estimation.load_share import (
     FLAGS,
@@ -25,6 +26,8 @@ from handoverkit.synthetic import (
     ft_reading_from_hand_wrench,
     synthetic_handover_stream,
 )
+
+needs_numba = pytest.mark.skipif(not jit.ENABLED, reason=jit.REASON)
 
 G = 9.81
 CAL_S = 0.5  # calibration window at the start of every synthetic stream
@@ -535,3 +538,127 @@ def test_run_synthetic_demo_reports_honest_metrics() -> None:
     assert abs(m["passing_time_sensed_s"] - m["passing_time_s"]) < 0.015
     assert 0.2 < m["passing_time_s"] < 0.3  # eps 0.05 band of a 0.4 s minimum-jerk ramp
     assert "/giver/signal/alpha_hat" in result.trial.topics
+
+
+# --------------------------------------------------------------------------- compiled kernel
+
+
+def _faulty_stream(seed: int):
+    """A synthetic handover with NaN samples (and a 15 ms run of them), spikes, a
+    dropped-object step, a stamp that does not advance, a slightly denormalised
+    quaternion and a gap."""
+    sp = SyntheticStreamParams(seed=seed, nan_prob=0.02, squeeze_N=2.0)
+    stream = synthetic_handover_stream(sp)
+    rng = np.random.default_rng(seed)
+    t = stream.t_s.copy()
+    w = stream.wrench_ft.copy()
+    q = stream.q_world_ft.copy()
+    n = len(t)
+    spikes = rng.choice(np.arange(600, n - 300), 15, replace=False)
+    w[spikes, :3] += rng.normal(0.0, 5.0, (15, 3))
+    w[n - 250 :, :3] -= w[n - 251, :3] - w[0, :3] * 0.5  # a sudden, lasting change: a step
+    t[700] = t[699]  # a stamp that does not advance
+    w[1000:1015] = np.nan  # 15 ms without a good sample: stale
+    q[800:900] *= 1.0 + 2e-4  # within the quaternion tolerance: renormalised
+    t[1200:] += 0.05  # a gap longer than max_stale_s
+    return sp, stream, t, w, q
+
+
+def _fields(e) -> tuple:
+    return (
+        e.t_s,
+        e.alpha,
+        e.alpha_raw,
+        e.f_world_on_object,
+        e.u_int,
+        e.beta_f,
+        e.valid,
+        e.stale_s,
+        e.flags,
+    )
+
+
+def _assert_same_estimates(a, b) -> None:
+    fa, fb = _fields(a), _fields(b)
+    for x, y in zip(fa, fb, strict=True):
+        if isinstance(x, np.ndarray):
+            assert not x.flags.writeable and not y.flags.writeable
+            np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-12)
+        elif isinstance(x, float):
+            np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-12)
+        else:
+            assert x == y
+
+
+@needs_numba
+@pytest.mark.parametrize(
+    ("seed", "overrides"),
+    [
+        (0, {}),
+        (1, {}),
+        (2, {"time_constant_s": 0.0}),
+        (3, {"outlier_sigma": 0.0}),
+        (4, {"outlier_max_consecutive": 1}),
+    ],
+)
+def test_compiled_update_equals_the_numpy_reference(seed: int, overrides: dict) -> None:
+    """Kernel vs reference on a faulty stream: every field of every estimate, the counters."""
+    sp, stream, t, w, q = _faulty_stream(seed)
+    params = sp.load_share_params(**overrides)
+    cal = stream.t_s < CAL_S
+    n_cal = int(np.count_nonzero(cal))
+    ests = [LoadShareEstimator(params, compiled=c) for c in (True, False)]
+    assert [e.compiled for e in ests] == [True, False]
+    for est in ests:
+        est.calibrate(stream.wrench_ft[cal], stream.q_world_ft[0], t_end_s=t[n_cal - 1])
+    flags = set()
+    for k in range(n_cal, len(t)):
+        a, b = (est.update(t[k], w[k], q[k]) for est in ests)
+        _assert_same_estimates(a, b)
+        flags.update(a.flags.split("|"))
+    assert {"", "nonfinite", "time", "stale"} <= flags
+    if overrides.get("outlier_sigma", 10.0) > 0:  # with a run of 1, every jump is a step
+        assert "step" in flags and ("outlier" in flags) == (
+            "outlier_max_consecutive" not in overrides
+        )
+    for name in ("n_updates", "n_rejected", "n_outliers"):
+        assert getattr(ests[0], name) == getattr(ests[1], name), name
+    np.testing.assert_allclose(ests[0]._xu, ests[1]._xu, rtol=1e-10, atol=1e-12)
+
+
+@needs_numba
+def test_compiled_update_equals_the_reference_with_an_acceleration() -> None:
+    """The motion-share path (and the decay of the motion wrench after the last
+    acceleration sample) agrees too, and so do the empty-hand calibration and
+    a streaming calibration."""
+    sp, stream, t, w, q = _faulty_stream(3)
+    rng = np.random.default_rng(3)
+    accel = np.zeros((len(t), 6))
+    accel[:, :3] = rng.normal(0.0, 0.5, (len(t), 3))
+    accel[:, 3:] = rng.normal(0.0, 2.0, (len(t), 3))
+    cal = stream.t_s < CAL_S
+    n_cal = int(np.count_nonzero(cal))
+    for in_hand in (True, False):
+        ests = [LoadShareEstimator(sp.load_share_params(), compiled=c) for c in (True, False)]
+        for est in ests:
+            est.calibrate(stream.wrench_ft[cal], stream.q_world_ft[0], in_hand, t[n_cal - 1])
+        for k in range(n_cal, 1900):
+            acc = accel[k] if k < 1400 else None  # then without: the motion wrench decays
+            a, b = (est.update(t[k], w[k], q[k], acc) for est in ests)
+            _assert_same_estimates(a, b)
+        assert not ests[0]._moving and not ests[1]._moving
+    ests = [LoadShareEstimator(sp.load_share_params(), compiled=c) for c in (True, False)]
+    for est in ests:
+        est.begin_calibration()
+    for k in range(1000):
+        a, b = (est.update(t[k], w[k], q[k]) for est in ests)
+        _assert_same_estimates(a, b)
+    assert ests[0].calibrated and ests[1].calibrated
+
+
+@needs_numba
+def test_compiled_update_raises_the_same_error_before_calibration() -> None:
+    for compiled in (True, False):
+        est = LoadShareEstimator(compiled=compiled)
+        with pytest.raises(HandoverError, match="not calibrated"):
+            est.update(0.0, np.zeros(6), np.array([1.0, 0.0, 0.0, 0.0]))

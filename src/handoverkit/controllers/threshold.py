@@ -133,17 +133,30 @@ class ThresholdController:
 
     Before the "go" cue the arm holds its start pose; between
     the "calibrate" and "go" cues it feeds the F/T samples to the tare.
+
+    Args:
+        context: what the controller knows before the trial.
+        params: the baseline's parameters.
+        compiled: passed to the predictor, the load-share estimator and the
+            target shaper (their numba kernels; ``None``:
+            :data:`handoverkit.jit.ENABLED`, ``False``: the numpy references).
     """
 
     name = "threshold"
 
-    def __init__(self, context: ControllerContext, params: ThresholdParams | None = None) -> None:
+    def __init__(
+        self,
+        context: ControllerContext,
+        params: ThresholdParams | None = None,
+        *,
+        compiled: bool | None = None,
+    ) -> None:
         self.context = context
         self.params = params or ThresholdParams()
         self.role = context.role
         obj = context.object
         self._obj = obj
-        self._predictor = HandoverPosePredictor(HandoverPoseParams())
+        self._predictor = HandoverPosePredictor(HandoverPoseParams(), compiled=compiled)
         hand = context.hand
         self._estimator = LoadShareEstimator(
             LoadShareParams(
@@ -151,22 +164,27 @@ class ThresholdController:
                 hand_mass_kg=float(hand.mass_kg + 2.0 * hand.finger_mass_kg),
                 p_ft_hand_com=tuple(hand.com_m),
                 p_ft_grasp=(0.0, 0.0, float(hand.tcp_z_m)),
-            )
+            ),
+            compiled=compiled,
         )
         self._stiffness = np.asarray(self.params.stiffness, dtype=float)
+        self._dt_s = float(context.dt_s)
         self._q_hand = np.asarray(context.start_quat, dtype=float)
         self._shaper = TargetShaper(
             np.asarray(context.start_pos, dtype=float),
             max_speed_mps=self.params.approach_speed_mps,
+            compiled=compiled,
         )
         # Where the robot holds the object relative to where the partner holds it
         # (object frame = world frame for the upright object of every scene).
         own = obj.grasp_offset_giver if self.role is Role.GIVER else obj.grasp_offset_receiver
         other = obj.grasp_offset_receiver if self.role is Role.GIVER else obj.grasp_offset_giver
         self._offset_partner_to_own = np.asarray(own, dtype=float) - np.asarray(other, dtype=float)
+        self._offset_xyz = tuple(self._offset_partner_to_own.tolist())
         # A deep object would meet the palm before the pads reach its grasp point:
         # stop that much short along the approach axis (object frame = world).
         self._approach_axis = rotate(self._q_hand, np.array([0.0, 0.0, 1.0]))
+        self._axis_xyz = tuple(self._approach_axis.tolist())
         self._standoff = obj.grasp_standoff_m(self._approach_axis, hand.palm_clearance_m)
         depth = obj.half_extent_m(self._approach_axis)
         self._insert = max(0.0, hand.palm_clearance_m - depth - 0.005)  # room behind the pads
@@ -190,6 +208,11 @@ class ThresholdController:
         self._n_retries = 0
         self._final = False
         self._f_contact = 0.0
+        self._goals_key: tuple[np.ndarray, int] | None = None
+        self._goals: tuple[np.ndarray, np.ndarray] | None = None
+        self._pre_xyz = self._deep_xyz = (0.0, 0.0, 0.0)
+        self._p_ho_of: np.ndarray | None = None
+        self._p_ho = (0.0, 0.0, 0.0)
 
     def reset(self, obs: Observation) -> None:
         """Start a trial holding the current pose."""
@@ -209,7 +232,7 @@ class ThresholdController:
             pred = self._predictor.predict(obs.p_world_ee)
             self._predicted = np.asarray(pred.p_world, dtype=float)
         w = obs.wrench_ft
-        if self._calibrating and w is not None and np.all(np.isfinite(w)):
+        if self._calibrating and w is not None and _all_finite(w):
             self._cal.append(w.copy())
             self._cal_q = obs.q_world_ft
             self._t_last = obs.t_s
@@ -217,8 +240,8 @@ class ThresholdController:
             est = self._estimator.update(obs.t_s, w, obs.q_world_ft)
             if est.valid:
                 self._alpha = float(est.alpha)
-                f = est.f_world_on_object
-                self._f_contact = math.sqrt(float(f @ f))
+                f0, f1, f2 = est.f_world_on_object.tolist()
+                self._f_contact = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
             else:
                 self._n_bad += 1
 
@@ -253,7 +276,7 @@ class ThresholdController:
             self._giver(obs, t, p)
         else:
             self._receiver(obs, t, p)
-        p_cmd, v_cmd = self._shaper.step(self._goal, self.context.dt_s)
+        p_cmd, v_cmd = self._shaper.step(self._goal, self._dt_s)
         twist = np.zeros(6)
         twist[:3] = v_cmd
         return Command(
@@ -277,17 +300,24 @@ class ThresholdController:
     def _giver(self, obs: Observation, t: float, p: ThresholdParams) -> None:
         if self.phase == "approach":
             target = self._predicted_partner(obs)
+            goal: list[float] | None = None  # the new goal's coordinates, when one is set
             if target is not None:
                 # The partner's hand will hold the object's receiver part; the
                 # robot's own grasp point then sits at the offset above it.
-                p_ho = target + self._offset_partner_to_own
-                d = p_ho - obs.p_world_ee
-                dist = float(np.linalg.norm(d))
+                h0, h1, h2 = self._handover_point(target)
+                e0, e1, e2 = obs.p_world_ee.tolist()
+                d0, d1, d2 = h0 - e0, h1 - e1, h2 - e2
+                dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
                 if dist > p.stop_distance_m:
-                    self._goal = p_ho - d / dist * p.stop_distance_m
-            arrived = np.linalg.norm(self._shaper.p - self._goal) < p.arrive_tol_m
-            if arrived and np.linalg.norm(self._shaper.v) < 0.02 and t - self._t_phase > 0.2:
-                self._goal = self._shaper.p.copy()
+                    stop = p.stop_distance_m
+                    goal = [h0 - d0 / dist * stop, h1 - d1 / dist * stop, h2 - d2 / dist * stop]
+                    self._goal = np.array(goal)
+            shaper = self._shaper
+            g0, g1, g2 = goal if goal is not None else self._goal.tolist()
+            s0, s1, s2 = shaper.p.tolist()
+            arrived = math.sqrt((s0 - g0) ** 2 + (s1 - g1) ** 2 + (s2 - g2) ** 2) < p.arrive_tol_m
+            if arrived and _norm(shaper.v) < 0.02 and t - self._t_phase > 0.2:
+                self._goal = shaper.p.copy()
                 self._enter("wait", t)
         if self.phase == "wait" and self._calibrated:
             # Only once stopped (seed 000 VI-3): while the arm moves, the hand's
@@ -303,42 +333,35 @@ class ThresholdController:
     def _receiver(self, obs: Observation, t: float, p: ThresholdParams) -> None:
         approach_axis = self._approach_axis
         fn = obs.finger_normal_N
-        touching = (
-            fn is not None and np.all(np.isfinite(fn)) and float(np.max(fn)) > p.contact_force_N
-        )
         if self.phase == "approach":
             target = self._predicted_partner(obs)
             if target is not None:
-                grasp = target + self._offset_partner_to_own - approach_axis * self._standoff
-                pre = grasp - approach_axis * p.pregrasp_m
-                if np.linalg.norm(obs.p_world_ee - pre) < 0.03:
-                    self._final = True
                 # The final advance closes on contact (seed 000 VI-3). The object
                 # may not be where an upright model of it in the partner's hand
                 # says (a hammer tilts about the giver's pinch): after a miss the
                 # next try searches further in, then further out.
-                shift = _SEARCH_M[self._n_retries % len(_SEARCH_M)]
-                deep = grasp + approach_axis * min(shift, self._insert)
+                pre, deep = self._approach_goals(target, p)
+                e0, e1, e2 = obs.p_world_ee.tolist()
+                x0, x1, x2 = self._pre_xyz
+                if math.sqrt((e0 - x0) ** 2 + (e1 - x1) ** 2 + (e2 - x2) ** 2) < 0.03:
+                    self._final = True
                 self._goal = deep if self._final else pre
-                speed = float(np.linalg.norm(obs.twist_world_ee[:3]))
-                near = float(np.linalg.norm(obs.p_world_ee - deep)) < 0.06
+                v0, v1, v2 = obs.twist_world_ee[:3].tolist()
+                speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+                x0, x1, x2 = self._deep_xyz
+                to_deep = math.sqrt((e0 - x0) ** 2 + (e1 - x1) ** 2 + (e2 - x2) ** 2)
+                near = to_deep < 0.06
                 if not (self._final and near and speed < 0.01):
                     self._t_moving = t
                 stalled = t - self._t_moving > p.stall_s  # blocked: the palm met it
                 bumped = self._final and self._f_contact > p.ft_contact_N
-                arrived = (
-                    self._final and np.linalg.norm(obs.p_world_ee - deep) < 0.5 * p.arrive_tol_m
-                )
-                if touching or bumped or stalled or arrived:
+                arrived = self._final and to_deep < 0.5 * p.arrive_tol_m
+                if _finger_max(fn) > p.contact_force_N or bumped or stalled or arrived:
                     self._goal = obs.p_world_ee.copy()
                     self._grip = p.grip_force_N
                     self._enter("close", t)
         elif self.phase == "close":
-            grasped = (
-                fn is not None
-                and np.all(np.isfinite(fn))
-                and float(np.min(fn)) >= p.grasped_fraction * p.grip_force_N
-            )
+            grasped = _finger_min(fn) >= p.grasped_fraction * p.grip_force_N
             # Closed past the object (missed it), or no grasp in time: open and
             # approach again instead of waiting forever with an empty hand.
             missed = obs.gripper_width_m < self._obj.grip_width_m - 0.01
@@ -354,3 +377,76 @@ class ThresholdController:
             if obs.gripper_width_m >= self.context.hand.max_width_m - 0.005:
                 self._n_retries += 1
                 self._enter("approach", t)
+
+    def _handover_point(self, target: np.ndarray) -> tuple[float, float, float]:
+        """The giver's own grasp point at the predicted partner hand, as floats (cached)."""
+        if target is not self._p_ho_of:
+            self._p_ho = tuple((target + self._offset_partner_to_own).tolist())
+            self._p_ho_of = target
+        return self._p_ho
+
+    def _approach_goals(
+        self, target: np.ndarray, p: ThresholdParams
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The receiver's pre-grasp and deep goals for a predicted partner hand (cached).
+
+        They change only with a new prediction or a retry, so they are built
+        once per prediction (as arrays for the shaper, as floats for the checks).
+        """
+        key = (target, self._n_retries)
+        if (
+            self._goals_key is None
+            or key[0] is not self._goals_key[0]
+            or key[1] != self._goals_key[1]
+        ):
+            # grasp = target + offset - axis * standoff, pre = grasp - axis * pregrasp,
+            # deep = grasp + axis * shift: the same operations, in floats.
+            t0, t1, t2 = target.tolist()
+            o0, o1, o2 = self._offset_xyz
+            a0, a1, a2 = self._axis_xyz
+            d = self._standoff
+            g0, g1, g2 = (t0 + o0) - a0 * d, (t1 + o1) - a1 * d, (t2 + o2) - a2 * d
+            d = p.pregrasp_m
+            pre = (g0 - a0 * d, g1 - a1 * d, g2 - a2 * d)
+            d = min(_SEARCH_M[self._n_retries % len(_SEARCH_M)], self._insert)
+            deep = (g0 + a0 * d, g1 + a1 * d, g2 + a2 * d)
+            self._goals = (np.array(pre), np.array(deep))
+            self._pre_xyz, self._deep_xyz = pre, deep
+            self._goals_key = key
+        assert self._goals is not None
+        return self._goals
+
+
+def _all_finite(w: np.ndarray) -> bool:
+    """``np.all(np.isfinite(w))``, on Python floats for a vector (a third of the cost)."""
+    if w.ndim == 1:
+        return all(map(math.isfinite, w.tolist()))
+    return bool(np.all(np.isfinite(w)))
+
+
+def _norm(v: np.ndarray) -> float:
+    """Euclidean norm of a ``(3,)`` array (Python floats: no numpy call overhead)."""
+    x, y, z = v.tolist()
+    return math.sqrt(x * x + y * y + z * z)
+
+
+def _finger_max(fn: np.ndarray | None) -> float:
+    """Largest finger normal force; NaN (compares False) when missing or not all finite."""
+    if fn is None:
+        return math.nan
+    f = fn.tolist()
+    for x in f:
+        if not math.isfinite(x):
+            return math.nan
+    return max(f)
+
+
+def _finger_min(fn: np.ndarray | None) -> float:
+    """Smallest finger normal force; NaN (compares False) when missing or not all finite."""
+    if fn is None:
+        return math.nan
+    f = fn.tolist()
+    for x in f:
+        if not math.isfinite(x):
+            return math.nan
+    return min(f)

@@ -46,6 +46,13 @@ earlier estimate of a minimum-jerk partner's goal should not rely on it.
 The fit runs once per tracker sample (about 120 Hz), lazily on the first
 :meth:`HandoverPosePredictor.predict` after it; ``predict`` at 1 kHz reuses
 the cached rollout (and the cached answer when the reference has not moved).
+
+Speed (:mod:`handoverkit.jit`): with the default isotropic ``A`` the
+predictor runs the fit, the rollout and the closest-point search as numba
+kernels (about 15 us per tracker sample instead of about 180 us);
+:func:`fit_linear_ds`, :func:`rollout_linear_ds` and
+:func:`closest_point_on_path` are the numpy reference they are tested
+against, and what ``compiled=False`` (or ``isotropic=False``) runs.
 """
 
 from __future__ import annotations
@@ -55,6 +62,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from handoverkit import jit
 from handoverkit.errors import ConfigError, InputError
 from handoverkit.estimation.smoothing import local_polyfit
 
@@ -264,6 +272,238 @@ def closest_point_on_path(
     return best_p.copy(), best_t
 
 
+@jit.njit
+def _fit_rollout_kernel(
+    t_s: np.ndarray,
+    p_world: np.ndarray,
+    n_window: int,
+    order: int,
+    ridge_m: float,
+    min_rate_hz: float,
+    deadband_mps: float,
+    t_path_s: np.ndarray,
+    gain: np.ndarray,
+    gain_rate: float,
+    path_out: np.ndarray,
+    rx: float,
+    ry: float,
+    rz: float,
+    p_out: np.ndarray,
+) -> tuple[float, float]:
+    """Isotropic :func:`fit_linear_ds`, :func:`rollout_linear_ds` and :func:`closest_point_on_path`.
+
+    The same algebra as the references: per-sample Savitzky-Golay normal
+    equations on the stamps (as :func:`~handoverkit.estimation.smoothing.local_polyfit`,
+    built from power sums and solved by Gaussian elimination with partial
+    pivoting, or by Cramer's rule for the default degree 2), the ridge fit of
+    ``a``, the dead-band on ``b``, the closed-form rollout, which for
+    ``A = a I`` is ``x(t) = x_0 + b (exp(a t) - 1) / a``, and the search for
+    the point closest to the reference.
+
+    Args:
+        t_s: stamps ``(n,)``; p_world: positions ``(n, 3)``.
+        n_window, order: Savitzky-Golay window (samples) and degree (>= 1).
+        ridge_m, min_rate_hz, deadband_mps: as in :class:`HandoverPoseParams`.
+        t_path_s: rollout times ``(K + 1,)``, s.
+        gain: ``(exp(a t) - 1) / a`` at ``t_path_s`` for ``a = gain_rate``
+            ``(K + 1,)``; recomputed in place when the fitted rate differs.
+        gain_rate: the rate ``gain`` holds, 1/s (NaN: none yet).
+        path_out: written with the rolled-out points ``(K + 1, 3)``.
+        rx, ry, rz: the reference point, m; p_out: written with the point of
+            the path closest to it ``(3,)``.
+
+    Returns:
+        ``(rate, t_closest)``: the contraction rate ``a`` (1/s, ``<= -min_rate_hz``),
+        which ``gain`` now holds, and the time of the closest point, s.
+    """
+    n = t_s.shape[0]
+    q = order + 1
+    h = (t_s[n - 1] - t_s[0]) / max(n - 1, 1)
+    inv_h = 1.0 / h
+    half = n_window // 2
+    S = np.empty(2 * q - 1)  # power sums of u: G[a, b] = S[a + b]
+    G = np.empty((q, q))
+    r = np.empty((q, 3))
+    xs = np.empty((n, 3))
+    v = np.empty((n, 3))
+    for i in range(n):
+        start = min(max(i - half, 0), n - n_window)
+        ti = t_s[i]
+        if order == 2:  # the default: the same fit in scalars, by Cramer's rule (3x faster)
+            s1 = s2 = s3 = s4 = 0.0
+            a0 = a1 = a2 = b0 = b1 = b2 = c0 = c1 = c2 = 0.0  # sum u^k x for k = 0, 1, 2
+            for j in range(start, start + n_window):
+                u = (t_s[j] - ti) * inv_h
+                u2 = u * u
+                s1 += u
+                s2 += u2
+                s3 += u2 * u
+                s4 += u2 * u2
+                x0, x1, x2 = p_world[j, 0], p_world[j, 1], p_world[j, 2]
+                a0 += x0
+                a1 += x1
+                a2 += x2
+                b0 += u * x0
+                b1 += u * x1
+                b2 += u * x2
+                c0 += u2 * x0
+                c1 += u2 * x1
+                c2 += u2 * x2
+            s0 = float(n_window)
+            m00 = s2 * s4 - s3 * s3  # cofactors of the symmetric normal matrix
+            m01 = s2 * s3 - s1 * s4
+            m02 = s1 * s3 - s2 * s2
+            m11 = s0 * s4 - s2 * s2
+            m12 = s1 * s2 - s0 * s3
+            inv_det = 1.0 / (s0 * m00 + s1 * m01 + s2 * m02)
+            xs[i, 0] = (m00 * a0 + m01 * b0 + m02 * c0) * inv_det
+            xs[i, 1] = (m00 * a1 + m01 * b1 + m02 * c1) * inv_det
+            xs[i, 2] = (m00 * a2 + m01 * b2 + m02 * c2) * inv_det
+            v[i, 0] = (m01 * a0 + m11 * b0 + m12 * c0) * inv_det * inv_h
+            v[i, 1] = (m01 * a1 + m11 * b1 + m12 * c1) * inv_det * inv_h
+            v[i, 2] = (m01 * a2 + m11 * b2 + m12 * c2) * inv_det * inv_h
+            continue
+        S[:] = 0.0
+        r[:, :] = 0.0
+        for j in range(start, start + n_window):
+            u = (t_s[j] - ti) * inv_h
+            x0, x1, x2 = p_world[j, 0], p_world[j, 1], p_world[j, 2]
+            pw = 1.0
+            for a in range(2 * q - 1):
+                S[a] += pw
+                if a < q:
+                    r[a, 0] += pw * x0
+                    r[a, 1] += pw * x1
+                    r[a, 2] += pw * x2
+                pw *= u
+        for a in range(q):
+            for b in range(q):
+                G[a, b] = S[a + b]
+        # Gaussian elimination with partial pivoting, then back substitution.
+        for c in range(q):
+            piv = c
+            for a in range(c + 1, q):
+                if abs(G[a, c]) > abs(G[piv, c]):
+                    piv = a
+            if piv != c:
+                for b in range(q):
+                    G[c, b], G[piv, b] = G[piv, b], G[c, b]
+                for k in range(3):
+                    r[c, k], r[piv, k] = r[piv, k], r[c, k]
+            for a in range(c + 1, q):
+                f = G[a, c] / G[c, c]
+                for b in range(c, q):
+                    G[a, b] -= f * G[c, b]
+                for k in range(3):
+                    r[a, k] -= f * r[c, k]
+        for c in range(q - 1, -1, -1):
+            for k in range(3):
+                acc = r[c, k]
+                for b in range(c + 1, q):
+                    acc -= G[c, b] * r[b, k]
+                r[c, k] = acc / G[c, c]
+        for k in range(3):
+            xs[i, k] = r[0, k]
+            v[i, k] = r[1, k] * inv_h
+    sx0 = sx1 = sx2 = sv0 = sv1 = sv2 = 0.0
+    for i in range(n):
+        sx0 += xs[i, 0]
+        sx1 += xs[i, 1]
+        sx2 += xs[i, 2]
+        sv0 += v[i, 0]
+        sv1 += v[i, 1]
+        sv2 += v[i, 2]
+    m0, m1, m2 = sx0 / n, sx1 / n, sx2 / n
+    c0, c1, c2 = sv0 / n, sv1 / n, sv2 / n
+    num = 0.0
+    den = 0.0
+    for i in range(n):
+        z0, z1, z2 = xs[i, 0] - m0, xs[i, 1] - m1, xs[i, 2] - m2
+        num += z0 * (v[i, 0] - c0) + z1 * (v[i, 1] - c1) + z2 * (v[i, 2] - c2)
+        den += z0 * z0 + z1 * z1 + z2 * z2
+    rate = min(num / (den + n * ridge_m**2), -min_rate_hz)
+    e0, e1, e2 = xs[n - 1, 0], xs[n - 1, 1], xs[n - 1, 2]
+    b0 = c0 + rate * (e0 - m0)
+    b1 = c1 + rate * (e1 - m1)
+    b2 = c2 + rate * (e2 - m2)
+    speed = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    if speed > 0.0:
+        shrink = max(0.0, speed - deadband_mps) / speed
+        b0, b1, b2 = b0 * shrink, b1 * shrink, b2 * shrink
+    if rate != gain_rate:  # most fits sit on the rate bound: the gains are reused
+        for j in range(t_path_s.shape[0]):
+            gain[j] = math.expm1(t_path_s[j] * rate) / rate
+    for j in range(t_path_s.shape[0]):
+        g = gain[j]
+        path_out[j, 0] = e0 + g * b0
+        path_out[j, 1] = e1 + g * b1
+        path_out[j, 2] = e2 + g * b2
+    return rate, _closest_kernel(t_path_s, path_out, rx, ry, rz, p_out)
+
+
+@jit.njit
+def _closest_kernel(
+    t_s: np.ndarray, path: np.ndarray, rx: float, ry: float, rz: float, p_out: np.ndarray
+) -> float:
+    """:func:`closest_point_on_path` to ``(rx, ry, rz)``; writes the point into ``p_out`` ``(3,)``.
+
+    Returns:
+        The point's (interpolated) time, s.
+    """
+    n = path.shape[0]
+    j = 0
+    best_d2 = np.inf
+    for i in range(n):
+        dx = path[i, 0] - rx
+        dy = path[i, 1] - ry
+        dz = path[i, 2] - rz
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 < best_d2:
+            best_d2 = d2
+            j = i
+    best_x, best_y, best_z = path[j, 0], path[j, 1], path[j, 2]
+    best_t = t_s[j]
+    for i in (j - 1, j):  # the segments [j-1, j] and [j, j+1]
+        if i < 0 or i + 1 >= n:
+            continue
+        sx = path[i + 1, 0] - path[i, 0]
+        sy = path[i + 1, 1] - path[i, 1]
+        sz = path[i + 1, 2] - path[i, 2]
+        l2 = sx * sx + sy * sy + sz * sz
+        if l2 <= 0.0:
+            continue
+        s = ((rx - path[i, 0]) * sx + (ry - path[i, 1]) * sy + (rz - path[i, 2]) * sz) / l2
+        s = min(1.0, max(0.0, s))
+        px = path[i, 0] + s * sx
+        py = path[i, 1] + s * sy
+        pz = path[i, 2] + s * sz
+        ex, ey, ez = px - rx, py - ry, pz - rz
+        e2 = ex * ex + ey * ey + ez * ez
+        if e2 < best_d2:
+            best_d2 = e2
+            best_x, best_y, best_z = px, py, pz
+            best_t = t_s[i] + s * (t_s[i + 1] - t_s[i])
+    p_out[0] = best_x
+    p_out[1] = best_y
+    p_out[2] = best_z
+    return best_t
+
+
+def _warm_up() -> None:
+    t = np.arange(12) / 120.0
+    p = np.column_stack([t, 0.5 * t, np.ones(12)])
+    t_path = np.linspace(0.0, 0.1, 11)
+    path = np.empty((11, 3))
+    out = np.empty(3)
+    _closest_kernel(t_path, path, 0.0, 0.0, 0.0, out)
+    _fit_rollout_kernel(
+        t, p, 9, 2, 0.005, 1.0, 0.02, t_path, np.empty(11), math.nan, path, 0.0, 0.0, 0.0, out
+    )
+
+
+jit.on_warm_up(_warm_up)
+
+
 @dataclass(frozen=True, slots=True)
 class HandoverPrediction:
     """The predicted handover location.
@@ -297,14 +537,35 @@ class HandoverPosePredictor:
 
     Args:
         params: predictor parameters.
+        compiled: run the fit, rollout and closest-point search as numba
+            kernels (``None``: :data:`handoverkit.jit.ENABLED`); ``False`` runs
+            the numpy reference functions. A full ``A`` (``isotropic=False``)
+            always runs the reference.
     """
 
-    def __init__(self, params: HandoverPoseParams | None = None) -> None:
+    def __init__(
+        self, params: HandoverPoseParams | None = None, *, compiled: bool | None = None
+    ) -> None:
         self.params = params if params is not None else HandoverPoseParams()
         p = self.params
+        self.compiled = jit.use_compiled(compiled) and p.isotropic
         self._cap = max(4 * math.ceil(p.window_s * p.rate_hz), 4 * p.min_samples)
-        self._t = np.empty(self._cap)
-        self._p = np.empty((self._cap, 3))
+        # The window is the rows [_i0, _i0 + _n) of buffers twice the cap, so a
+        # slide moves an offset and the rows move only when the end is reached.
+        self._t = np.empty(2 * self._cap)
+        self._p = np.empty((2 * self._cap, 3))
+        # Rollout times are the same for every fit (as rollout_linear_ds makes them).
+        k = max(1, round(p.horizon_s / p.rollout_dt_s))
+        self._t_ahead = np.linspace(0.0, k * p.rollout_dt_s, k + 1)  # (writable: one kernel type)
+        self._gain = np.empty(k + 1)  # the kernel's (exp(a t) - 1) / a for a = _gain_rate
+        self._gain_rate = math.nan
+        self._kernel_params = (
+            p.sg_samples,
+            p.sg_order,
+            float(p.ridge_m),
+            float(p.min_rate_hz),
+            float(p.speed_deadband_mps),
+        )
         self.n_rejected = 0
         self.last_flag = ""
         self.reset()
@@ -312,11 +573,13 @@ class HandoverPosePredictor:
     def reset(self) -> None:
         """Forget every sample (the counters are kept)."""
         self._n = 0
+        self._i0 = 0
+        self._t_newest = -math.inf
         self._dirty = False
         self._path_t: np.ndarray | None = None
         self._path: np.ndarray | None = None
         self._cached: HandoverPrediction | None = None
-        self._cached_ref: np.ndarray | None = None
+        self._cached_ref: tuple[float, float, float] | None = None
 
     @property
     def n_samples(self) -> int:
@@ -341,41 +604,65 @@ class HandoverPosePredictor:
             x = np.asarray(p_world, dtype=float)
         except (TypeError, ValueError):
             t, x, flag = 0.0, np.zeros(3), "shape"
+        n = self._n
         if not flag:
             if x.shape != (3,):
                 flag = "shape"
-            elif not (math.isfinite(t) and math.isfinite(float(x @ x))):
-                flag = "nonfinite"
-            elif self._n and t <= self._t[self._n - 1]:
-                flag = "duplicate" if t == self._t[self._n - 1] else "out_of_order"
+            else:
+                x0, x1, x2 = x.tolist()
+                if not (math.isfinite(t) and math.isfinite(x0 * x0 + x1 * x1 + x2 * x2)):
+                    flag = "nonfinite"
+                elif n and t <= self._t_newest:
+                    flag = "duplicate" if t == self._t_newest else "out_of_order"
         if flag:
             self.n_rejected += 1
             self.last_flag = flag
             return False
         self.last_flag = ""
-        n = self._n
-        if n and t - self._t[n - 1] > self.params.max_gap_s:
-            n = 0  # tracking was lost: old samples say nothing about the new motion
+        i0 = self._i0
+        if n and t - self._t_newest > self.params.max_gap_s:
+            n, i0 = 0, 0  # tracking was lost: old samples say nothing about the new motion
         # Drop samples that left the window (and the oldest one if the buffer is full).
-        first = int(np.searchsorted(self._t[:n], t - self.params.window_s, side="right"))
+        cutoff = t - self.params.window_s
+        first = 0
+        t_buf = self._t
+        while first < n and t_buf[i0 + first] <= cutoff:
+            first += 1
         first = max(first, n + 1 - self._cap)
-        if first > 0:
-            self._t[: n - first] = self._t[first:n]
-            self._p[: n - first] = self._p[first:n]
-            n -= first
-        self._t[n] = t
-        self._p[n] = x
+        i0 += first
+        n -= first
+        if i0 + n == t_buf.shape[0]:  # the end of the buffer: move the window to its start
+            t_buf[:n] = t_buf[i0 : i0 + n]
+            self._p[:n] = self._p[i0 : i0 + n]
+            i0 = 0
+        t_buf[i0 + n] = t
+        self._p[i0 + n] = x
+        self._i0 = i0
         self._n = n + 1
+        self._t_newest = t
         self._dirty = True
         return True
 
-    def _refit(self) -> None:
+    def _refit(self, ref: np.ndarray, r: tuple[float, float, float]) -> tuple[np.ndarray, float]:
+        """Fit and roll out the window; returns the point closest to ``ref`` and its time."""
         p = self.params
-        n = self._n
-        fit = fit_linear_ds(self._t[:n], self._p[:n], p)
-        self._path_t, self._path = rollout_linear_ds(fit, p.horizon_s, p.rollout_dt_s)
+        i0, n = self._i0, self._n
+        t, x = self._t[i0 : i0 + n], self._p[i0 : i0 + n]
         self._dirty = False
         self._cached = None
+        if self.compiled:
+            path = np.empty((self._t_ahead.shape[0], 3))
+            point = np.empty(3)
+            m, order, ridge, rate_min, deadband = self._kernel_params
+            self._gain_rate, t_ahead = _fit_rollout_kernel(
+                t, x, m, order, ridge, rate_min, deadband,
+                self._t_ahead, self._gain, self._gain_rate, path, r[0], r[1], r[2], point,
+            )  # fmt: skip
+            self._path_t, self._path = self._t_ahead, path
+            return point, t_ahead
+        fit = fit_linear_ds(t, x, p)
+        self._path_t, self._path = rollout_linear_ds(fit, p.horizon_s, p.rollout_dt_s)
+        return closest_point_on_path(self._path_t, self._path, ref)
 
     def predict(self, p_reference: object) -> HandoverPrediction:
         """The predicted handover point: the rolled-out hand position closest to the reference.
@@ -393,31 +680,42 @@ class HandoverPosePredictor:
             InputError: ``p_reference`` is not a finite ``(3,)`` array.
         """
         ref = np.asarray(p_reference, dtype=float)
-        if ref.shape != (3,) or not math.isfinite(float(ref @ ref)):
+        if ref.shape != (3,):
+            r0 = r1 = r2 = math.nan
+        else:
+            r0, r1, r2 = ref.tolist()
+        if not math.isfinite(r0 * r0 + r1 * r1 + r2 * r2):
             raise InputError(
                 f"HandoverPosePredictor.predict: p_reference must be a finite (3,) array, "
                 f"got {p_reference!r}"
             )
         n = self._n
+        newest = self._i0 + n - 1
         if n < self.params.min_samples:
-            point = ref.copy() if n == 0 else self._p[n - 1].copy()
+            point = ref.copy() if n == 0 else self._p[newest].copy()
             point.flags.writeable = False
             return HandoverPrediction(point, 0.0, False, False, n)
-        if self._dirty:
-            self._refit()
-        cached = self._cached
-        if (
-            cached is not None
-            and self._cached_ref is not None
-            and float(np.max(np.abs(ref - self._cached_ref))) <= self.params.reference_tol_m
-        ):
-            return cached
-        assert self._path is not None and self._path_t is not None
-        point, t_ahead = closest_point_on_path(self._path_t, self._path, ref)
+        if self._dirty:  # a new sample: fit, roll out and search at once
+            point, t_ahead = self._refit(ref, (r0, r1, r2))
+        else:
+            cached = self._cached
+            if cached is not None and self._cached_ref is not None:
+                c0, c1, c2 = self._cached_ref
+                tol = self.params.reference_tol_m
+                if max(abs(r0 - c0), abs(r1 - c1), abs(r2 - c2)) <= tol:
+                    return cached
+            assert self._path is not None and self._path_t is not None
+            if self.compiled:
+                point = np.empty(3)
+                t_ahead = _closest_kernel(self._path_t, self._path, r0, r1, r2, point)
+            else:
+                point, t_ahead = closest_point_on_path(self._path_t, self._path, ref)
         point.flags.writeable = False
-        e = point - self._p[n - 1]
-        converged = float(e @ e) <= self.params.converged_tol_m**2
+        h0, h1, h2 = self._p[newest].tolist()
+        p0, p1, p2 = point.tolist()
+        e0, e1, e2 = p0 - h0, p1 - h1, p2 - h2
+        converged = e0 * e0 + e1 * e1 + e2 * e2 <= self.params.converged_tol_m**2
         pred = HandoverPrediction(point, t_ahead, True, converged, n)
         self._cached = pred
-        self._cached_ref = ref.copy()
+        self._cached_ref = (r0, r1, r2)
         return pred

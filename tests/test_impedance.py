@@ -824,7 +824,6 @@ def test_compiled_controller_takes_any_float_input_like_the_reference(arm):
     J, tw, p, q, bias, M, qj, dq = views
     fast = ImpedanceController(compiled=True)
     tau = fast.torque(J, tw, p, q, command, bias, M, qj, dq)
-    assert fast._packed[1] is not None  # the packed entry point ran
     np.testing.assert_allclose(tau, expected, rtol=1e-10, atol=1e-12)
     for transform in (
         lambda a: _read_only(a),

@@ -26,9 +26,7 @@ inverse is ``-Lambda``, its multiplier is ``mu``), equal to rounding.
 In the 1 kHz loop the cost of a call is mostly numba's dispatch, a few hundred
 ns per array argument when the caches are cold, so the controller keeps its
 gains, outputs, posture target, last torque and scratch in one buffer
-(``ctrl``, layout below) and hands an arm state that lives in one buffer (as
-:meth:`handoverkit.sim.arm.Arm.read_state` returns it) to
-:func:`impedance_torque_packed` as that buffer and eight offsets.
+(``ctrl``, layout below).
 """
 
 from __future__ import annotations
@@ -403,42 +401,10 @@ def impedance_torque(
     ctrl: np.ndarray,
     tau: np.ndarray,
 ) -> int:
-    """Entry point: :func:`_tick` for arrays passed one by one (see :func:`ready`)."""
+    """The entry point: :func:`_tick` (compiled once, frozen by :func:`ready`)."""
     return _tick(
         J, twist, p, q, bias, M, q_joints, dq, K, D_cmd, wrench_ff, twist_d, p_d, q_d, ctrl, tau
     )
-
-
-@jit.njit
-def impedance_torque_packed(
-    x: np.ndarray,
-    offsets: np.ndarray,
-    K: np.ndarray,
-    D_cmd: np.ndarray,
-    wrench_ff: np.ndarray,
-    twist_d: np.ndarray,
-    p_d: np.ndarray,
-    q_d: np.ndarray,
-    ctrl: np.ndarray,
-    tau: np.ndarray,
-) -> int:
-    """Entry point: :func:`_tick` for an arm state that lives in one buffer ``x``.
-
-    ``offsets`` (8,) are where ``J (6, n), twist (6), p (3), q (4), bias (n),
-    M (n, n), q_joints (n), dq (n)`` start in ``x`` (-1: absent); the caller
-    has checked that each lies inside ``x``. Two arguments instead of eight:
-    each array argument costs a few hundred ns of dispatch in the 1 kHz loop.
-    """
-    n = tau.shape[0]
-    o = offsets
-    none1 = x[:0]
-    J = x[o[0] : o[0] + 6 * n].reshape((6, n))
-    M = x[o[5] : o[5] + n * n].reshape((n, n)) if o[5] >= 0 else none1.reshape((0, 0))
-    return _tick(
-        J, x[o[1] : o[1] + 6], x[o[2] : o[2] + 3], x[o[3] : o[3] + 4], x[o[4] : o[4] + n], M,
-        x[o[6] : o[6] + n] if o[6] >= 0 else none1, x[o[7] : o[7] + n] if o[7] >= 0 else none1,
-        K, D_cmd, wrench_ff, twist_d, p_d, q_d, ctrl, tau,
-    )  # fmt: skip
 
 
 @jit.njit
@@ -507,17 +473,17 @@ _ready = False
 
 
 def ready() -> None:
-    """Compile (or load) the entry points once per process, then freeze their types.
+    """Compile (or load) the entry point once per process, then freeze its types.
 
-    Each entry point gets one specialisation, its inputs typed "float64 of
+    The entry point gets one specialisation, its inputs typed "float64 of
     this rank, any layout, read-only": every float64 array of the right rank,
     C-contiguous and writeable or not, converts to that at the call (at no
-    measurable cost). After that the dispatchers compile nothing new: an
+    measurable cost). After that the dispatcher compiles nothing new: an
     argument of another type (a list, integers, a wrong rank) raises
     ``TypeError`` at the call, and the controller runs its numpy reference
     instead. So nothing compiles inside the 1 kHz loop, and the Python side
     checks no argument per tick (numba's dispatcher checks every type anyway).
-    The first process after an install compiles for about 10 s; later ones
+    The first process after an install compiles for about 6 s; later ones
     load from numba's cache in well under a second.
     """
     global _ready
@@ -534,12 +500,8 @@ def ready() -> None:
     inputs = [_any_layout(a) for a in (J, v6, v3, qu, vn, np.eye(n), vn, vn)]
     inputs += [_any_layout(a) for a in (v6, v6, v6, v6, v3, qu)]  # the command's arrays
     impedance_torque(*inputs, ctrl, tau)
-    x = np.concatenate([J.ravel(), v6, v3, qu, vn, np.eye(n).ravel(), vn, vn])
-    offsets = np.cumsum([0, 6 * n, 6, 3, 4, n, n * n, n])
-    impedance_torque_packed(x, offsets, *inputs[8:], ctrl, tau)
-    for entry in (impedance_torque, impedance_torque_packed):
-        if hasattr(entry, "disable_compile"):  # a numba dispatcher (not the plain function)
-            entry.disable_compile()
+    if hasattr(impedance_torque, "disable_compile"):  # a numba dispatcher, not the function
+        impedance_torque.disable_compile()
     _ready = True
 
 

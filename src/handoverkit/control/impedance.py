@@ -162,41 +162,6 @@ _ABSENT2 = np.zeros((0, 0))  # ... and for a matrix
 _F64 = np.dtype(np.float64)
 
 
-def _kernel_array(a: object, ndim: int) -> bool:
-    """Whether the kernel takes ``a`` as it is (the array type it was compiled for)."""
-    if type(a) is not np.ndarray or a.ndim != ndim or a.dtype is not _F64:
-        return False
-    flags = a.flags
-    return flags.c_contiguous and flags.writeable
-
-
-def _packing(state: tuple[np.ndarray, ...], n: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(x, offsets)`` when the arm-state arrays are views of one buffer ``x``.
-
-    ``state`` is ``(J, twist, p, q, bias, M, q_joints, dq)`` (absent ones are
-    ``_ABSENT``/``_ABSENT2``), C-contiguous float64 arrays in one buffer. The
-    kernel then takes ``x`` and the offsets (where each starts, -1 absent)
-    instead of eight arrays. ``None`` when they do not share one buffer or a
-    shape is not the expected one (the kernel takes them one by one then).
-    """
-    x = state[0].base
-    if not (type(x) is np.ndarray and _kernel_array(x, 1)):
-        return None
-    start = x.__array_interface__["data"][0]
-    offsets = []
-    for a, shape in zip(state, ((6, n), (6,), (3,), (4,), (n,), (n, n), (n,), (n,)), strict=True):
-        if a is _ABSENT or a is _ABSENT2:
-            offsets.append(-1)
-            continue
-        if not _kernel_array(a, len(shape)) or a.base is not x or a.shape != shape:
-            return None
-        o, r = divmod(a.__array_interface__["data"][0] - start, 8)
-        if r or o < 0 or o + a.size > x.size:
-            return None
-        offsets.append(o)
-    return x, np.array(offsets, dtype=np.intp)
-
-
 def _raise_nonfinite(where: str, named: tuple[tuple[str, object], ...]) -> None:
     """Called only when the torque came out non-finite: name the first bad input."""
     for name, value in named:
@@ -866,9 +831,8 @@ class ImpedanceController:
         self._q_null_k: np.ndarray | None = None
         self._tau_prev_k: np.ndarray | None = None
         self._views: tuple[np.ndarray, np.ndarray] = (_ABSENT, _ABSENT)
-        # arrays the kernel took before (see _torque_compiled), and the packed arm state
+        # the arm-state arrays the kernel took before (see _torque_compiled)
         self._state_in: tuple[object, ...] = (None,) * 8
-        self._packed: tuple[np.ndarray, np.ndarray | None] = (_ABSENT, None)
 
     @property
     def damping_(self) -> np.ndarray:
@@ -978,8 +942,7 @@ class ImpedanceController:
 
         The arm's state arrays are usually the same objects every tick (an
         arm's state buffers): new ones are looked at once, to size the
-        controller and to see whether they share one buffer (then the kernel
-        takes that buffer and eight offsets). Numba checks every argument's
+        controller. Numba checks every argument's
         type on each call; one the kernel was not compiled for raises
         ``TypeError`` (see ``_impedance_kernel.ready``), and the kernel checks
         shapes and values itself.
@@ -1004,12 +967,8 @@ class ImpedanceController:
         if self._q_null is not self._q_null_k or self._tau_prev is not self._tau_prev_k:
             self._sync_state()
         tau = np.empty(self._n)  # type: ignore[arg-type]
-        x, offsets = self._packed
         try:
-            if offsets is None:
-                status = _kernel.impedance_torque(*st, *cmd, self._ctrl, tau)
-            else:
-                status = _kernel.impedance_torque_packed(x, offsets, *cmd, self._ctrl, tau)
+            status = _kernel.impedance_torque(*st, *cmd, self._ctrl, tau)
         except TypeError:  # an argument of a type the kernel was not compiled for
             return None
         if status == _kernel.FALLBACK:
@@ -1030,8 +989,6 @@ class ImpedanceController:
         if self._n != n:
             self._setup(n)
         self._state_in = state
-        packed = _packing(state, n)
-        self._packed = (_ABSENT, None) if packed is None else packed
         return True
 
     def _sync_state(self) -> None:

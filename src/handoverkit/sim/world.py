@@ -183,13 +183,13 @@ class World:
         ):
             sensor.reset(float(d.time))
 
+        jit.warm_up()  # compile or load the kernels before their first use
         mujoco.mj_forward(m, d)
         contacts = sc.contacts.update(d)
         self._push_sensors(float(d.time), contacts)
         self.robot.reset(self._robot_obs(float(d.time), ()))
         self.human.reset(self._human_obs(float(d.time), ()))
 
-        jit.warm_up()  # compile or load the kernels before the clock starts
         end_reason = "timeout"
         t_end_pending: float | None = None
         alone_since: float | None = None

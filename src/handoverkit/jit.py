@@ -78,14 +78,29 @@ def on_warm_up(fn: Callable[[], object]) -> None:
     _warm_ups.append(fn)
 
 
-def warm_up() -> float:
+def warm_up(progress: bool = False) -> float:
     """Compile or load every registered kernel now; returns the seconds it took.
 
-    A no-op when :data:`ENABLED` is false.
+    A no-op when :data:`ENABLED` is false. The first process after an install
+    compiles for some 10 s; with ``progress`` a bar on stderr says so.
     """
     if not ENABLED:
         return 0.0
     t0 = time.perf_counter()
-    for fn in _warm_ups:
-        fn()
+    bar = None
+    if progress:
+        from handoverkit.progress import SimProgress
+
+        bar = SimProgress(
+            len(_warm_ups), description="compiling kernels (cached after the first run)",
+            unit="kernels",
+        )  # fmt: skip
+    try:
+        for fn in _warm_ups:
+            fn()
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
     return time.perf_counter() - t0

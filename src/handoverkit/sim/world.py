@@ -183,7 +183,7 @@ class World:
         ):
             sensor.reset(float(d.time))
 
-        jit.warm_up()  # compile or load the kernels before their first use
+        jit.warm_up(progress)  # compile or load the kernels before their first use
         mujoco.mj_forward(m, d)
         contacts = sc.contacts.update(d)
         self._push_sensors(float(d.time), contacts)

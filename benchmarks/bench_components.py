@@ -1,16 +1,24 @@
-"""Median cost of the per-tick building blocks, in microseconds.
+"""Median cost of the per-tick building blocks, in microseconds, both paths.
 
     python benchmarks/bench_components.py
 
 Everything here runs inside the 1 kHz loop. Each figure is the median of
 repeated ``timeit`` batches on a mid-trial state; set OPENBLAS_NUM_THREADS=1
-(done here) as the control process does.
+(done here) as the control process does. The benchmark runs itself twice, in
+child processes with ``HANDOVERKIT_JIT=0`` (the numpy references) and with the
+compiled kernels (:mod:`handoverkit.jit`), and prints both columns. The last
+two lines are whole-trial loops: wall time per 1 ms tick of a 3 s r2h trial,
+with the threshold controller and with a robot that repeats one command (the
+world's own cost).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import statistics
+import subprocess
+import sys
 import timeit
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -34,6 +42,26 @@ def _median_us(fn, number: int = 500, repeat: int = 7) -> float:
 
 
 def main() -> None:
+    if "--child" in sys.argv:
+        print(json.dumps(_measure()))
+        return
+    columns = {}
+    for label, flag in (("numpy", "0"), ("compiled", "1")):
+        env = dict(os.environ, HANDOVERKIT_JIT=flag)
+        out = subprocess.run(
+            [sys.executable, __file__, "--child"], env=env, check=True, capture_output=True
+        ).stdout
+        columns[label] = json.loads(out.decode().strip().splitlines()[-1])
+    print(f"{'us per call (median)':44s} {'numpy':>9s} {'compiled':>9s}")
+    for name, ref in columns["numpy"].items():
+        fast = columns["compiled"][name]
+        print(f"{name:44s} {ref:9.1f} {fast:9.1f}")
+
+
+def _measure() -> dict[str, float]:
+    from handoverkit import jit
+
+    jit.warm_up()
     cfg = ScenarioConfig()
     obj = get_object(cfg.object)
     hp = sample_human(cfg.human_profile, np.random.default_rng(0), Role.RECEIVER)
@@ -70,10 +98,10 @@ def main() -> None:
         "SimulatedHuman.step": lambda: human.step(obs_h),
         "HumanBody.apply": lambda: sc.apply_human_command(cmd_h),
     }
-    for name, fn in rows.items():
-        print(f"{name:44s} {_median_us(fn):8.1f} us")
-    print(f"{'world loop per tick, threshold controller':44s} {_loop_us(None):8.1f} us")
-    print(f"{'world loop per tick, constant command':44s} {_loop_us(_Constant):8.1f} us")
+    out = {name: _median_us(fn) for name, fn in rows.items()}
+    out["world loop per tick, threshold controller"] = _loop_us(None)
+    out["world loop per tick, constant command"] = _loop_us(_Constant)
+    return out
 
 
 class _Constant:

@@ -319,10 +319,11 @@ _SPAN_FIELDS += ("cdof", "M")
 def _data_span(data: mujoco.MjData) -> tuple[np.ndarray, dict[str, int]] | None:
     """One float64 view over the ``data`` fields :func:`_gather_state` reads.
 
-    MuJoCo allocates them in one buffer; the view starts at the lowest of them
-    and each field's offset in it is returned. ``None`` when a field is not a
-    C-contiguous float64 array 8-byte aligned to the others (the per-quantity
-    path then runs).
+    MuJoCo allocates them in one buffer (``nbuffer`` bytes); the view starts
+    at the lowest of them and each field's offset in it is returned. ``None``
+    when a field is not a C-contiguous float64 array 8-byte aligned to the
+    others, or when they span more than that buffer (the per-quantity path
+    then runs).
     """
     fields = {name: getattr(data, name) for name in _SPAN_FIELDS}
     addr: dict[str, int] = {}
@@ -334,6 +335,8 @@ def _data_span(data: mujoco.MjData) -> tuple[np.ndarray, dict[str, int]] | None:
     lo = addr[first]
     hi = max(addr[k] + fields[k].nbytes for k in fields)
     if any((a - lo) % 8 for a in addr.values()):
+        return None
+    if hi - lo > int(data.nbuffer):  # not all in MjData's one buffer: never read across
         return None
     span = np.lib.stride_tricks.as_strided(fields[first], shape=((hi - lo) // 8,), strides=(8,))
     return span, {k: (a - lo) // 8 for k, a in addr.items()}

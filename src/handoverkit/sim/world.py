@@ -114,20 +114,20 @@ class World:
 
     def _robot_obs(self, t: float, cues: tuple[str, ...]) -> Observation:
         sc = self.scene
-        p, q = sc.arm.tcp_pose()
+        s = sc.arm.read_state()  # overwritten next tick: the observation gets copies
         p_ft, q_ft = sc.ft_pose()
         w, _ = self.ft.read(t)
         fingers, _ = self.robot_fingers.read(t)
         tracked, stamp = self.tracker.read(t)
         return Observation(
             t_s=t,
-            p_world_ee=p,
-            q_world_ee=q,
-            twist_world_ee=sc.arm.tcp_twist(),
+            p_world_ee=s.p_world_tcp.copy(),
+            q_world_ee=s.q_world_tcp.copy(),
+            twist_world_ee=s.twist_tcp.copy(),
             wrench_ft=None if w is None else w.copy(),
             q_world_ft=q_ft,
             p_world_ft=p_ft,
-            gripper_width_m=sc.robot_width(),
+            gripper_width_m=s.width,
             finger_normal_N=None if fingers is None else fingers[:2].copy(),
             finger_tangential_N=None if fingers is None else fingers[2:].copy(),
             partner=self._pose("tracker", tracked, stamp),

@@ -350,3 +350,22 @@ def test_slerp_endpoints_midpoint_short_way_and_scipy() -> None:
     np.testing.assert_allclose(
         quat_slerp(q0[0], q_near, 0.5), quat_mul(quat_exp([5e-13, 0, 0]), q0[0]), atol=1e-15
     )
+
+
+def test_compiled_quat_error_equals_quat_error() -> None:
+    """The kernels' scalar quaternion error is quat_error, including the short-way flip."""
+    from handoverkit.spatial import quat_error, quat_error_scalars
+
+    rng = np.random.default_rng(5)
+    qs = rng.standard_normal((200, 4))
+    qs /= np.linalg.norm(qs, axis=1, keepdims=True)
+    pairs = [(qs[i], qs[i + 100]) for i in range(100)]
+    pairs += [(qs[0], qs[0]), (qs[1], -qs[1]), (qs[2], qs[2] * np.array([1, 1, 1, 1.0]))]
+    for qt, q in pairs:
+        ok, *e = quat_error_scalars(*qt.tolist(), *q.tolist())
+        assert ok
+        np.testing.assert_allclose(e, quat_error(qt, q), rtol=1e-12, atol=1e-15)
+    bad = (np.array([1.0, 0.1, 0.0, 0.0]), np.array([np.nan, 0.0, 0.0, 0.0]), np.zeros(4))
+    for b in bad:
+        assert not quat_error_scalars(*b.tolist(), *qs[0].tolist())[0]
+        assert not quat_error_scalars(*qs[0].tolist(), *b.tolist())[0]

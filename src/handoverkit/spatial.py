@@ -44,6 +44,7 @@ import math
 
 import numpy as np
 
+from handoverkit import jit
 from handoverkit.errors import InputError
 
 __all__ = [
@@ -277,6 +278,45 @@ def _log_factor(n: float, w: float) -> float:
     return math.nan  # w = -1, u = 0: handled by the caller
 
 
+@jit.njit
+def quat_error_scalars(
+    w1: float, x1: float, y1: float, z1: float, w2: float, x2: float, y2: float, z2: float
+) -> tuple[bool, float, float, float]:
+    """:func:`quat_error` of ``q_target = (w1, x1, y1, z1)`` and ``q = (w2, ...)``, for kernels.
+
+    The scalar path of :func:`quat_error` (``e = q_target * conj(q)``, the
+    short-way flip, ``2 log``), compiled: :func:`quat_error` and the compiled
+    kernels (the impedance law, the simulated person's arm) share it. Returns ``(ok, ex, ey,
+    ez)``; ``ok`` is false (and the vector meaningless) when a quaternion is
+    not finite or not unit within ``UNIT_TOL`` of norm 1: the caller then
+    runs its reference, which raises the error.
+    """
+    if not abs(math.sqrt(w1 * w1 + x1 * x1 + y1 * y1 + z1 * z1) - 1.0) <= UNIT_TOL:
+        return False, 0.0, 0.0, 0.0
+    if not abs(math.sqrt(w2 * w2 + x2 * x2 + y2 * y2 + z2 * z2) - 1.0) <= UNIT_TOL:
+        return False, 0.0, 0.0, 0.0
+    w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
+    x = -w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2
+    y = -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2
+    z = -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    n = math.sqrt(x * x + y * y + z * z)
+    if n >= SMALL_ANGLE:
+        f = math.atan2(n, w) / n
+    elif w > 0.0:
+        f = 1.0 / w
+    elif n > 0.0:
+        f = math.atan2(n, w) / n
+    else:  # a zero quaternion (the unit checks exclude it)
+        return False, 0.0, 0.0, 0.0
+    f = 2.0 * f
+    return True, f * x, f * y, f * z
+
+
+jit.on_warm_up(lambda: quat_error_scalars(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
+
+
 def quat_log(q: object) -> np.ndarray:
     """Logarithmic map of a unit quaternion, seed 001 (eq. 11), half-angle convention.
 
@@ -369,17 +409,11 @@ def quat_error(q_target: object, q: object) -> np.ndarray:
     if qt.ndim == 1 and qc.ndim == 1:
         w1, x1, y1, z1 = qt.tolist()
         w2, x2, y2, z2 = qc.tolist()
-        _check_unit_n2(w1 * w1 + x1 * x1 + y1 * y1 + z1 * z1, "quat_error", "q_target")
-        _check_unit_n2(w2 * w2 + x2 * x2 + y2 * y2 + z2 * z2, "quat_error", "q")
-        # e = q_target * conj(q)
-        w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
-        x = -w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2
-        y = -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2
-        z = -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2
-        if w < 0.0:
-            w, x, y, z = -w, -x, -y, -z
-        f = 2.0 * _log_factor(math.sqrt(x * x + y * y + z * z), w)
-        return np.array([f * x, f * y, f * z])
+        ok, ex, ey, ez = quat_error_scalars(w1, x1, y1, z1, w2, x2, y2, z2)
+        if not ok:  # name the quaternion that is not unit
+            _check_unit_n2(w1 * w1 + x1 * x1 + y1 * y1 + z1 * z1, "quat_error", "q_target")
+            _check_unit_n2(w2 * w2 + x2 * x2 + y2 * y2 + z2 * z2, "quat_error", "q")
+        return np.array([ex, ey, ez])
     _check_unit_batch(qt, "quat_error", "q_target")
     _check_unit_batch(qc, "quat_error", "q")
     return _rotvec_short(quat_mul(qt, quat_conj(qc)))

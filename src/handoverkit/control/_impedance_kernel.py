@@ -36,6 +36,7 @@ import math
 import numpy as np
 
 from handoverkit import jit
+from handoverkit.spatial import quat_error_scalars
 
 FALLBACK = 0
 """Kernel status: run the numpy reference (bad or unusual input)."""
@@ -43,9 +44,6 @@ IMPEDANCE = 1
 """Kernel status: done, some stiffness was non-zero (``mode_ == "impedance"``)."""
 VELOCITY = 2
 """Kernel status: done, zero stiffness on every axis (``mode_ == "velocity"``)."""
-
-_UNIT_TOL = 1e-6  # spatial.UNIT_TOL: |q| = 1 +- this
-_SMALL_ANGLE = 1e-8  # spatial.SMALL_ANGLE
 
 
 @jit.njit
@@ -318,7 +316,7 @@ def ctrl_size(n: int) -> int:
 
 
 @jit.njit
-def _tick(
+def impedance_torque(
     J: np.ndarray,
     twist: np.ndarray,
     p: np.ndarray,
@@ -383,31 +381,6 @@ def _tick(
 
 
 @jit.njit
-def impedance_torque(
-    J: np.ndarray,
-    twist: np.ndarray,
-    p: np.ndarray,
-    q: np.ndarray,
-    bias: np.ndarray,
-    M: np.ndarray,
-    q_joints: np.ndarray,
-    dq: np.ndarray,
-    K: np.ndarray,
-    D_cmd: np.ndarray,
-    wrench_ff: np.ndarray,
-    twist_d: np.ndarray,
-    p_d: np.ndarray,
-    q_d: np.ndarray,
-    ctrl: np.ndarray,
-    tau: np.ndarray,
-) -> int:
-    """The entry point: :func:`_tick` (compiled once, frozen by :func:`ready`)."""
-    return _tick(
-        J, twist, p, q, bias, M, q_joints, dq, K, D_cmd, wrench_ff, twist_d, p_d, q_d, ctrl, tau
-    )
-
-
-@jit.njit
 def _cholesky(S: np.ndarray, n: int, L: np.ndarray, dinv: np.ndarray) -> bool:
     """``S = L L^T`` (``S`` ``(n, n)``, ``L`` row-major lower, ``dinv`` ``1 / L_jj``).
 
@@ -435,37 +408,15 @@ def _cholesky(S: np.ndarray, n: int, L: np.ndarray, dinv: np.ndarray) -> bool:
 def _pose_error(
     p: np.ndarray, q: np.ndarray, p_d: np.ndarray, q_d: np.ndarray, e: np.ndarray
 ) -> bool:
-    """``e = [p_d - p; quat_error(q_d, q)]`` as :func:`handoverkit.spatial.quat_error` does it.
-
-    Returns ``False`` when a quaternion is not unit (or not finite).
-    """
-    w1, x1, y1, z1 = q_d[0], q_d[1], q_d[2], q_d[3]
-    w2, x2, y2, z2 = q[0], q[1], q[2], q[3]
-    if not abs(math.sqrt(w1 * w1 + x1 * x1 + y1 * y1 + z1 * z1) - 1.0) <= _UNIT_TOL:
+    """``e = [p_d - p; quat_error(q_d, q)]``; ``False`` when a quaternion is not unit."""
+    ok, ex, ey, ez = quat_error_scalars(q_d[0], q_d[1], q_d[2], q_d[3], q[0], q[1], q[2], q[3])
+    if not ok:
         return False
-    if not abs(math.sqrt(w2 * w2 + x2 * x2 + y2 * y2 + z2 * z2) - 1.0) <= _UNIT_TOL:
-        return False
-    w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
-    x = -w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2
-    y = -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2
-    z = -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    nrm = math.sqrt(x * x + y * y + z * z)
-    if nrm >= _SMALL_ANGLE:
-        f = math.atan2(nrm, w) / nrm
-    elif w > 0.0:
-        f = 1.0 / w
-    elif nrm > 0.0:
-        f = math.atan2(nrm, w) / nrm
-    else:
-        return False
-    f = 2.0 * f
     for i in range(3):
         e[i] = p_d[i] - p[i]
-    e[3] = f * x
-    e[4] = f * y
-    e[5] = f * z
+    e[3] = ex
+    e[4] = ey
+    e[5] = ez
     return True
 
 

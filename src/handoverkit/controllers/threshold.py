@@ -356,12 +356,12 @@ class ThresholdController:
                 stalled = t - self._t_moving > p.stall_s  # blocked: the palm met it
                 bumped = self._final and self._f_contact > p.ft_contact_N
                 arrived = self._final and to_deep < 0.5 * p.arrive_tol_m
-                if _finger_max(fn) > p.contact_force_N or bumped or stalled or arrived:
+                if _finger_range(fn)[1] > p.contact_force_N or bumped or stalled or arrived:
                     self._goal = obs.p_world_ee.copy()
                     self._grip = p.grip_force_N
                     self._enter("close", t)
         elif self.phase == "close":
-            grasped = _finger_min(fn) >= p.grasped_fraction * p.grip_force_N
+            grasped = _finger_range(fn)[0] >= p.grasped_fraction * p.grip_force_N
             # Closed past the object (missed it), or no grasp in time: open and
             # approach again instead of waiting forever with an empty hand.
             missed = obs.gripper_width_m < self._obj.grip_width_m - 0.01
@@ -430,23 +430,12 @@ def _norm(v: np.ndarray) -> float:
     return math.sqrt(x * x + y * y + z * z)
 
 
-def _finger_max(fn: np.ndarray | None) -> float:
-    """Largest finger normal force; NaN (compares False) when missing or not all finite."""
+def _finger_range(fn: np.ndarray | None) -> tuple[float, float]:
+    """Smallest and largest finger normal force; NaNs (compare False) when missing or not finite."""
     if fn is None:
-        return math.nan
+        return math.nan, math.nan
     f = fn.tolist()
     for x in f:
         if not math.isfinite(x):
-            return math.nan
-    return max(f)
-
-
-def _finger_min(fn: np.ndarray | None) -> float:
-    """Smallest finger normal force; NaN (compares False) when missing or not all finite."""
-    if fn is None:
-        return math.nan
-    f = fn.tolist()
-    for x in f:
-        if not math.isfinite(x):
-            return math.nan
-    return min(f)
+            return math.nan, math.nan
+    return min(f), max(f)

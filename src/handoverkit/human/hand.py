@@ -65,7 +65,7 @@ import numpy as np
 from handoverkit import jit
 from handoverkit.errors import ConfigError, InputError
 from handoverkit.party import Command
-from handoverkit.spatial import SMALL_ANGLE, UNIT_TOL, cross3, quat_error
+from handoverkit.spatial import cross3, quat_error, quat_error_scalars
 
 __all__ = [
     "Q_WORLD_HUMAN_HAND",
@@ -720,30 +720,12 @@ def _apply_kernel(
                 return _NEW_STIFFNESS
     b = idx[0]
     va = idx[1]
-    # quat_error(q_d, xquat[b]), with its unit checks.
-    w1, x1, y1, z1 = q_d[0], q_d[1], q_d[2], q_d[3]
-    w2, x2, y2, z2 = xquat[b, 0], xquat[b, 1], xquat[b, 2], xquat[b, 3]
-    if not abs(math.sqrt(w1 * w1 + x1 * x1 + y1 * y1 + z1 * z1) - 1.0) <= UNIT_TOL:
+    ok, e0, e1, e2 = quat_error_scalars(
+        q_d[0], q_d[1], q_d[2], q_d[3], xquat[b, 0], xquat[b, 1], xquat[b, 2], xquat[b, 3]
+    )
+    if not ok:
         return _BAD_QUAT
-    if not abs(math.sqrt(w2 * w2 + x2 * x2 + y2 * y2 + z2 * z2) - 1.0) <= UNIT_TOL:
-        return _BAD_QUAT
-    ew = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
-    ex = -w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2
-    ey = -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2
-    ez = -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2
-    if ew < 0.0:
-        ew, ex, ey, ez = -ew, -ex, -ey, -ez
-    n = math.sqrt(ex * ex + ey * ey + ez * ez)
-    if n >= SMALL_ANGLE:
-        lf = math.atan2(n, ew) / n
-    elif ew > 0.0:
-        lf = 1.0 / ew
-    elif n > 0.0:
-        lf = math.atan2(n, ew) / n
-    else:
-        lf = math.nan
-    fq = 2.0 * lf
-    e = (fq * ex, fq * ey, fq * ez)
+    e = (e0, e1, e2)
     # The spring-damper at the grasp point; omega = R omega_local.
     r = xmat[b]
     wl0, wl1, wl2 = qvel[va + 3], qvel[va + 4], qvel[va + 5]

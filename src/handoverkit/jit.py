@@ -26,17 +26,19 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
+from types import ModuleType
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 try:  # numba is a core dependency; a platform it does not support yet still runs
-    import numba as _numba
+    import numba as _numba_module
 except ImportError as _exc:  # pragma: no cover - exercised only without numba
-    _numba = None
+    _numba: ModuleType | None = None
     REASON = f"numba is not importable ({_exc}); the numpy reference runs"
 else:
-    REASON = f"numba {_numba.__version__}"
+    _numba = _numba_module
+    REASON = f"numba {_numba_module.__version__}"
 
 ENABLED: bool = _numba is not None and os.environ.get("HANDOVERKIT_JIT", "1") != "0"
 """Whether classes with a kernel use it by default."""
@@ -55,7 +57,7 @@ def njit(fn: F) -> F:
     """
     if _numba is None:
         return fn
-    return _numba.njit(cache=True, nogil=True)(fn)  # type: ignore[no-any-return]
+    return _numba.njit(cache=True, nogil=True)(fn)  # a Dispatcher, called like fn
 
 
 def use_compiled(compiled: bool | None) -> bool:

@@ -199,9 +199,9 @@ def truth_split_series(trial: Trial, obj: RigidObject | None = None) -> TruthSpl
     up = g_o[:3] / np.linalg.norm(g_o[:3])
     tiny = 1e-6 * float(np.linalg.norm(g_o[:3]))
     unsupported = (u_g[:, :3] @ up <= tiny) & (u_r[:, :3] @ up <= tiny)
-    contacts = [_on_grid(trial, f"/truth/{r}/contact", t, hold=True) for r in ("giver", "receiver")]
-    if all(c is not None for c in contacts):
-        unsupported |= (contacts[0][:, 0] <= 0.5) & (contacts[1][:, 0] <= 0.5)
+    c_g, c_r = [_on_grid(trial, f"/truth/{r}/contact", t, hold=True) for r in ("giver", "receiver")]
+    if c_g is not None and c_r is not None:
+        unsupported |= (c_g[:, 0] <= 0.5) & (c_r[:, 0] <= 0.5)
     alpha_g[unsupported] = np.nan
     alpha_r[unsupported] = np.nan
     u_int[unsupported] = np.nan
@@ -364,8 +364,8 @@ def _drop_time(trial: Trial, drop_fall_m: float) -> float | None:
             np.maximum.accumulate(last_held, out=last_held)
             z_ref = z[last_held]
             times.append(_first_time(t, ~held & (z_ref - z > drop_fall_m)))
-    times = [x for x in times if x is not None]
-    return min(times) if times else None
+    found = [x for x in times if x is not None]
+    return min(found) if found else None
 
 
 def _holds_alone_at_end(trial: Trial) -> bool | None:

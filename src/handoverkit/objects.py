@@ -51,7 +51,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import mujoco
 import numpy as np
@@ -280,12 +280,12 @@ class ObjectSpec:
         object.__setattr__(self, "mass_kg", mass)
         _, size, _ = _check_shape(self.geometry, self.size_m, self.axis, where)
         object.__setattr__(self, "size_m", size)
-        fr = self.friction
-        if not isinstance(fr, list | tuple | np.ndarray) or len(fr) != 3:
+        fr_in = self.friction
+        if not isinstance(fr_in, list | tuple | np.ndarray) or len(fr_in) != 3:
             raise ConfigError(
-                f"{where}.friction: expected (sliding, torsional, rolling), got {fr!r}"
+                f"{where}.friction: expected (sliding, torsional, rolling), got {fr_in!r}"
             )
-        fr = tuple(_float(v, f"{where}.friction[{i}]") for i, v in enumerate(fr))
+        fr = tuple(_float(v, f"{where}.friction[{i}]") for i, v in enumerate(fr_in))
         if fr[0] <= 0.0 or fr[1] < 0.0 or fr[2] < 0.0:
             raise ConfigError(f"{where}.friction: expected sliding > 0 and others >= 0, got {fr!r}")
         object.__setattr__(self, "friction", fr)
@@ -303,11 +303,16 @@ class ObjectSpec:
                 raise PhysicsError(f"{where}.primary_mass_kg: expected > 0 kg, got {pm!r}")
             object.__setattr__(self, "primary_mass_kg", pm)
         masses = self._part_masses(where)
+        com: tuple[float, ...]
         if self.p_obj_com is None:
-            com = sum(
-                m * np.asarray(p.p_obj_part) for m, p in zip(masses, self.all_parts, strict=True)
+            moment = cast(  # a sum over at least one part: an array
+                np.ndarray,
+                sum(
+                    m * np.asarray(p.p_obj_part)
+                    for m, p in zip(masses, self.all_parts, strict=True)
+                ),
             )
-            com = tuple(float(v) for v in com / mass)
+            com = tuple(float(v) for v in moment / mass)
         else:
             com = _vec3(self.p_obj_com, f"{where}.p_obj_com")
         object.__setattr__(self, "p_obj_com", com)
@@ -317,7 +322,7 @@ class ObjectSpec:
                 d = np.asarray(p.p_obj_part) - np.asarray(com)
                 J += p.inertia_about_centre(m) + m * (float(d @ d) * np.eye(3) - np.outer(d, d))
         else:
-            J = self.inertia_com
+            J = cast(np.ndarray, self.inertia_com)  # as given: RigidObject validates it
         try:
             rigid = RigidObject(mass_kg=mass, inertia_com=J, p_obj_com=np.asarray(com))
         except PhysicsError as exc:
@@ -422,7 +427,9 @@ class ObjectSpec:
 # --------------------------------------------------------------------------- registry
 
 
-def _thin_cylinder_shell(m: float, r: float, length: float) -> tuple[tuple[float, ...], ...]:
+def _thin_cylinder_shell(
+    m: float, r: float, length: float
+) -> tuple[tuple[float, float, float], ...]:
     """Inertia of a thin-walled closed cylinder (wall and both end caps by area), axis z."""
     a_wall = 2.0 * math.pi * r * length
     a_cap = math.pi * r * r
@@ -784,8 +791,10 @@ def add_object(
     body.add_freejoint(name=f"{name}/free")
     body.explicitinertial = True
     body.mass = obj.mass_kg
-    body.ipos = list(obj.p_obj_com)
-    J = obj.inertia_com
+    # ObjectSpec.__post_init__ sets both (None only as constructor arguments)
+    p_obj_com = cast("tuple[float, float, float]", obj.p_obj_com)
+    body.ipos = list(p_obj_com)
+    J = cast("tuple[tuple[float, float, float], ...]", obj.inertia_com)
     body.fullinertia = [J[0][0], J[1][1], J[2][2], J[0][1], J[0][2], J[1][2]]
     geoms = []
     for i, part in enumerate(obj.all_parts):
@@ -813,7 +822,7 @@ def add_object(
             rgba=list(rgba),
         )
         geoms.append(gname)
-    body.add_site(name=f"{name}/com", pos=list(obj.p_obj_com), size=[0.005, 0, 0])
+    body.add_site(name=f"{name}/com", pos=list(p_obj_com), size=[0.005, 0, 0])
     body.add_site(name=f"{name}/grasp_giver", pos=list(obj.grasp_offset_giver), size=[0.004, 0, 0])
     body.add_site(
         name=f"{name}/grasp_receiver", pos=list(obj.grasp_offset_receiver), size=[0.004, 0, 0]

@@ -135,6 +135,7 @@ FLOAT = "std_msgs/Float64"
 TEXT = "std_msgs/String"
 ARRAY = "std_msgs/Float64MultiArray"
 
+_SUFFIX_SCHEMAS: tuple[tuple[str, int, str], ...]
 _SUFFIX_SCHEMAS = (("/pose", 7, POSE), ("/twist", 6, TWIST), ("/accel", 6, ACCEL))
 _SUFFIX_SCHEMAS += (("/wrench", 6, WRENCH),)
 _JOINT_FIELDS = ("position", "velocity", "effort")

@@ -349,12 +349,14 @@ def quat_log(q: object) -> np.ndarray:
     _check_unit_batch(q, "quat_log", "q")
     w = q[..., 0]
     u = q[..., 1:]
-    n = np.sqrt(np.sum(u * u, axis=-1))
-    small = (n < SMALL_ANGLE) & (w > 0.0)
+    n_u = np.sqrt(np.sum(u * u, axis=-1))
+    small = (n_u < SMALL_ANGLE) & (w > 0.0)
     # The inner wheres keep every division safe, so no errstate is needed.
-    f = np.where(small, 1.0 / np.where(small, w, 1.0), np.arctan2(n, w) / np.where(n > 0, n, 1))
-    out = f[..., None] * u
-    flip = (n == 0.0) & (w < 0.0)
+    f_u = np.where(
+        small, 1.0 / np.where(small, w, 1.0), np.arctan2(n_u, w) / np.where(n_u > 0, n_u, 1)
+    )
+    out = f_u[..., None] * u
+    flip = (n_u == 0.0) & (w < 0.0)
     if np.any(flip):
         out[flip] = (math.pi, 0.0, 0.0)
     return out

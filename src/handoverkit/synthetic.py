@@ -120,16 +120,12 @@ def ft_reading_from_hand_wrench(
 
 
 def _number(name: str, value: object, lo: float, strict: bool) -> float:
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    if ok:
-        ok = value > lo if strict else value >= lo
-    if not ok:
-        err = PhysicsError if name.endswith("_kg") else ConfigError
-        op = ">" if strict else ">="
-        raise err(
-            f"SyntheticStreamParams.{name}: expected a finite number {op} {lo:g}, got {value!r}"
-        )
-    return float(value)
+    if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
+        if value > lo if strict else value >= lo:
+            return float(value)
+    err = PhysicsError if name.endswith("_kg") else ConfigError
+    op = ">" if strict else ">="
+    raise err(f"SyntheticStreamParams.{name}: expected a finite number {op} {lo:g}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -334,6 +330,8 @@ def run_synthetic_demo(config: ScenarioConfig, out_dir: Path | None = None) -> R
     err = alpha_hat[sl] - stream.alpha_true[sl]
     true_iv = passing_interval(t, stream.alpha_true[sl], EPS_ALPHA)
     hat_iv = passing_interval(t, alpha_hat[sl], EPS_ALPHA)
+    bias_ft = est.bias_ft
+    assert bias_ft is not None  # set by est.calibrate above
     trial = Trial(meta={"seed": config.seed, "scenario": "synthetic", "robot_role": "giver"})
     trial.meta["object_mass_kg"] = sp.object_mass_kg
     trial.set_series("/giver/ft/wrench", stream.t_s, stream.wrench_ft)
@@ -352,7 +350,7 @@ def run_synthetic_demo(config: ScenarioConfig, out_dir: Path | None = None) -> R
         "alpha_error_max": float(np.max(np.abs(err))),
         "internal_force_max_sensed_N": float(np.max(f_int_hat[sl])),
         "internal_force_max_N": float(np.max(np.abs(stream.u_int_true[:, 0]))),
-        "bias_error_N": float(np.max(np.abs(est.bias_ft[:3] - np.asarray(sp.bias_ft[:3])))),
+        "bias_error_N": float(np.max(np.abs(bias_ft[:3] - np.asarray(sp.bias_ft[:3])))),
         "rejected_samples": est.n_rejected,
         "estimator_update_us_median": float(np.median(step_us[sl])),
     }

@@ -448,9 +448,12 @@ def ready() -> None:
     ctrl = np.zeros(ctrl_size(n))
     ctrl[ZETA] = 1.0
     tau = np.empty(n)
-    inputs = [_any_layout(a) for a in (J, v6, v3, qu, vn, np.eye(n), vn, vn)]
-    inputs += [_any_layout(a) for a in (v6, v6, v6, v6, v3, qu)]  # the command's arrays
-    impedance_torque(*inputs, ctrl, tau)
+    a = _any_layout  # (written out, not unpacked from a list: mypy checks the arity)
+    impedance_torque(
+        a(J), a(v6), a(v3), a(qu), a(vn), a(np.eye(n)), a(vn), a(vn),  # the arm's state
+        a(v6), a(v6), a(v6), a(v6), a(v3), a(qu),  # the command's arrays
+        ctrl, tau,
+    )  # fmt: skip
     if hasattr(impedance_torque, "disable_compile"):  # a numba dispatcher, not the function
         impedance_torque.disable_compile()
     _ready = True

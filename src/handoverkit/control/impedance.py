@@ -92,6 +92,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
@@ -159,6 +160,16 @@ def _mass(where: str, M: npt.ArrayLike, n: int) -> np.ndarray:
 
 _ABSENT = np.zeros(0)  # the kernel's "None" for a vector argument
 _ABSENT2 = np.zeros((0, 0))  # ... and for a matrix
+# The kernel's arm-state arguments (J, twist, p, q, bias, M, q_joints, dq): as the
+# caller gave them, and as the kernel takes them (numba checks the types at each call).
+_ArmStateIn = tuple[
+    npt.ArrayLike, npt.ArrayLike, npt.ArrayLike, npt.ArrayLike,
+    npt.ArrayLike, npt.ArrayLike, npt.ArrayLike, npt.ArrayLike,
+]  # fmt: skip
+_ArmState = tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+]  # fmt: skip
 _F64 = np.dtype(np.float64)
 
 
@@ -525,7 +536,7 @@ def _posture_torque(
             return tau0
     if dq is None:
         raise InputError(f"{where}: d_null > 0 needs dq, shape ({n},)")
-    damp = d_null * _vec(where, "dq", dq, n)
+    damp = cast(np.ndarray, d_null * _vec(where, "dq", dq, n))
     return tau0 - damp if use_k else -damp
 
 
@@ -832,7 +843,8 @@ class ImpedanceController:
         self._tau_prev_k: np.ndarray | None = None
         self._views: tuple[np.ndarray, np.ndarray] = (_ABSENT, _ABSENT)
         # the arm-state arrays the kernel took before (see _torque_compiled)
-        self._state_in: tuple[object, ...] = (None,) * 8
+        # (placeholders: no state array is None, so the first tick takes its state)
+        self._state_in = cast(_ArmState, (None,) * 8)
 
     @property
     def damping_(self) -> np.ndarray:
@@ -869,9 +881,9 @@ class ImpedanceController:
                 )
         if p.q_nullspace is not None:
             self._q_null = np.array(p.q_nullspace)
-        for name, v in (("q_joints (reset)", self._q_null), ("tau_prev (reset)", self._tau_prev)):
-            if v is not None and v.shape != (n,):
-                raise InputError(f"{where}: {name} expected shape ({n},), got {v.shape}")
+        for name, a in (("q_joints (reset)", self._q_null), ("tau_prev (reset)", self._tau_prev)):
+            if a is not None and a.shape != (n,):
+                raise InputError(f"{where}: {name} expected shape ({n},), got {a.shape}")
         self._kkt = np.zeros((n + 6, n + 6))
         self._kkt.flat[n * (n + 7) :: n + 7] = -self._eps
         self._rhs = np.zeros((n + 6, 7))
@@ -980,7 +992,7 @@ class ImpedanceController:
         self.mode_ = "impedance" if status == _kernel.IMPEDANCE else "velocity"
         return tau
 
-    def _take_state(self, state: tuple[np.ndarray, ...]) -> bool:
+    def _take_state(self, state: _ArmStateIn) -> bool:
         """Accept new arm-state arrays for the kernel (see :meth:`_torque_compiled`)."""
         J = state[0]
         if type(J) is not np.ndarray or J.ndim != 2 or J.shape[0] != 6 or J.shape[1] < 1:
@@ -988,7 +1000,7 @@ class ImpedanceController:
         n = J.shape[1]
         if self._n != n:
             self._setup(n)
-        self._state_in = state
+        self._state_in = cast(_ArmState, state)  # types: numba checks them at each call
         return True
 
     def _sync_state(self) -> None:
@@ -1046,7 +1058,7 @@ class ImpedanceController:
                 if self._q_null is None:
                     self._q_null = qj.copy()
                 k = self.params.nullspace_stiffness
-                d = self.params.nullspace_damping
+                d: float | np.ndarray | None = self.params.nullspace_damping
                 if d is None:
                     d = 2.0 * self._zeta * np.sqrt(k * (M.diagonal() if M is not None else 1.0))
                 tau0 = k * (self._q_null - qj) - d * dqv

@@ -118,15 +118,13 @@ _GATE_FLOOR = (0.01, 0.01, 0.01, 0.0005, 0.0005, 0.0005)  # N, N m: least sigma 
 
 
 def _finite_number(cls: str, name: str, value: object, lo: float, strict: bool) -> float:
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    if ok:
+    if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
         v = float(value)
-        ok = v > lo if strict else v >= lo
-    if not ok:
-        op = ">" if strict else ">="
-        err = PhysicsError if name.endswith("_kg") else ConfigError
-        raise err(f"{cls}.{name}: expected a finite number {op} {lo:g}, got {value!r}")
-    return float(value)
+        if v > lo if strict else v >= lo:
+            return v
+    op = ">" if strict else ">="
+    err = PhysicsError if name.endswith("_kg") else ConfigError
+    raise err(f"{cls}.{name}: expected a finite number {op} {lo:g}, got {value!r}")
 
 
 def _vec3_field(cls: str, name: str, value: object) -> tuple[float, float, float]:

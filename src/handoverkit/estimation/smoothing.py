@@ -25,11 +25,15 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from scipy.signal import savgol_filter
 
 from handoverkit.errors import ConfigError, InputError
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
 
 __all__ = ["SavitzkyGolayDifferentiator", "local_polyfit", "savgol", "savgol_coefficients"]
 
@@ -231,7 +235,7 @@ class SavitzkyGolayDifferentiator:
         if xa.shape != (self.dim,):
             raise InputError(
                 f"SavitzkyGolayDifferentiator.update: expected a sample of shape ({self.dim},), "
-                f"got {np.shape(x)}"
+                f"got {np.shape(cast('npt.ArrayLike', x))}"
             )
         if not math.isfinite(float(xa @ xa)):
             raise InputError(

@@ -74,7 +74,9 @@ pulled, not yanked.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
+from typing import Any, cast
 
 import numpy as np
 
@@ -122,7 +124,8 @@ def grip_force_law(
 
 def _vec(value: object, n: int, where: str) -> tuple[float, ...]:
     try:
-        out = tuple(float(v) for v in value)  # type: ignore[union-attr]
+        # not iterable, or an entry not a number: TypeError / ValueError, caught below
+        out = tuple(float(v) for v in cast(Iterable[Any], value))
     except (TypeError, ValueError):
         raise ConfigError(f"{where}: expected {n} numbers, got {value!r}") from None
     if len(out) != n or not all(math.isfinite(v) for v in out):

@@ -99,7 +99,7 @@ def _sizes(obj: object, name: str) -> tuple[float, float, float]:
         ) from None
     if len(arr) != 3 or not all(math.isfinite(x) and x > 0 for x in arr):
         raise ConfigError(f"{type(obj).__name__}.{name}: expected 3 lengths > 0 m, got {v!r}")
-    return arr  # type: ignore[return-value]
+    return arr
 
 
 @dataclass(frozen=True)
@@ -577,8 +577,8 @@ class HumanBody:
                 return
         crit = damping is None
         status = _apply_kernel(
-            *self._mj_arrays, p_d, q_d, tw_d, k, self._d_crit if crit else damping, ff, grip, crit,
-            self._kb, self._kernel_idx, self.last_wrench,
+            *self._mj_arrays, p_d, q_d, tw_d, k, self._d_crit if damping is None else damping,
+            ff, grip, crit, self._kb, self._kernel_idx, self.last_wrench,
         )  # fmt: skip
         if status == _NEW_STIFFNESS:  # a new stiffness: its critical damping, once
             self._k_crit[:] = k

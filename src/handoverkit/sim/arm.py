@@ -312,6 +312,7 @@ def _gather_state(span: np.ndarray, idx: np.ndarray, out: np.ndarray) -> None:
         out[of + nf + i] = span[idx[ifq + nf + i]]
 
 
+_SPAN_FIELDS: tuple[str, ...]
 _SPAN_FIELDS = ("qpos", "qvel", "qfrc_bias", "site_xpos", "site_xmat", "cvel", "subtree_com")
 _SPAN_FIELDS += ("cdof", "M")
 

@@ -134,7 +134,7 @@ class TickRecorder:
         for prefix, store in self._scalars.items():
             for name, (ts, vs) in store.items():
                 trial.set_series(prefix + name, np.asarray(ts), np.asarray(vs, dtype=float))
-        for topic, (ts, vs) in self._text.items():
-            if vs:
-                trial.set_series(topic, np.asarray(ts), list(vs))
+        for topic, (t_text, texts) in self._text.items():
+            if texts:
+                trial.set_series(topic, np.asarray(t_text), list(texts))
         return trial

@@ -386,7 +386,7 @@ class World:
         self._ft_absent = [0.0] + [math.nan] * 6
         self._signal_prefix = {"robot": f"/{rname}/signal/", "human": f"/{hname}/signal/"}
         self._phase_topic = {"robot": f"/{rname}/phase", "human": f"/{hname}/phase"}
-        self._phase_last = {"robot": None, "human": None}
+        self._phase_last: dict[str, str | None] = {"robot": None, "human": None}
 
     def _record(
         self,

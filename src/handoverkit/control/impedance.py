@@ -842,8 +842,8 @@ class ImpedanceController:
         self._q_null_k: np.ndarray | None = None
         self._tau_prev_k: np.ndarray | None = None
         self._views: tuple[np.ndarray, np.ndarray] = (_ABSENT, _ABSENT)
-        # the arm-state arrays the kernel took before (see _torque_compiled)
-        # (placeholders: no state array is None, so the first tick takes its state)
+        # The arm-state arrays the kernel took on the last tick (see _torque_compiled).
+        # None until the first tick: no array is None, so that tick takes its state.
         self._state_in = cast(_ArmState, (None,) * 8)
 
     @property

@@ -10,8 +10,9 @@ import pytest
 
 from handoverkit.control.gripper import GripperController
 from handoverkit.errors import ConfigError, InputError
+from handoverkit.hands import HandParams
 from handoverkit.sim.arm import Arm
-from handoverkit.sim.panda import PANDA_Q_HOME, HandParams, add_panda, apply_physics_options
+from handoverkit.sim.panda import PANDA_Q_HOME, add_panda, apply_physics_options
 
 DT = 0.001
 

@@ -14,20 +14,20 @@ from handoverkit.errors import ConfigError, InputError
 from handoverkit.human import (
     HUMAN_PROFILES,
     Q_WORLD_HUMAN_HAND,
-    HumanBody,
     HumanHandParams,
     HumanParams,
     SimulatedHuman,
-    add_human_hand,
     grip_force_law,
     register_profile,
     sample_human,
     sample_nominal,
 )
 from handoverkit.motion.minimum_jerk import minimum_jerk
-from handoverkit.objects import add_object, get_object
+from handoverkit.objects import get_object
 from handoverkit.party import Command, Observation, Party, Role, TrackedPose
 from handoverkit.sim.contacts import ContactMonitor, PartyGeoms
+from handoverkit.sim.human_hand import HumanBody, add_human_hand
+from handoverkit.sim.objects import add_object
 from handoverkit.spatial import quat_from_axis_angle, quat_mul
 
 Q_H = np.array(Q_WORLD_HUMAN_HAND)

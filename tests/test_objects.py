@@ -14,11 +14,11 @@ from handoverkit.objects import (
     OBJECTS,
     ObjectPart,
     ObjectSpec,
-    add_object,
     get_object,
     load_objects_toml,
     object_from_dict,
 )
+from handoverkit.sim.objects import add_object
 
 
 def _world(obj: ObjectSpec, pos: tuple[float, float, float]) -> tuple:

@@ -9,17 +9,17 @@ from handoverkit import jit
 from handoverkit.controllers import ControllerContext
 from handoverkit.controllers.threshold import ThresholdController, ThresholdParams
 from handoverkit.errors import ConfigError
+from handoverkit.hands import HandParams
 from handoverkit.mechanics import GRAVITY
 from handoverkit.motion.target_shaper import TargetShaper
 from handoverkit.objects import get_object
 from handoverkit.party import Observation, Role, TrackedPose
 from handoverkit.scenario import Q_WORLD_ROBOT_HAND
-from handoverkit.sim.panda import HandParams
 
 HAND = HandParams.wsg50()
 BOTTLE = get_object("bottle")
 Q = np.array(Q_WORLD_ROBOT_HAND)
-M_HAND = HAND.mass_kg + 2 * HAND.finger_mass_kg
+M_HAND = HAND.mass_kg  # the whole hand, fingers included (HandParams.mass_kg)
 
 
 def _ctx(role: Role) -> ControllerContext:

@@ -43,7 +43,7 @@ import math
 import numpy as np
 
 from handoverkit.errors import ConfigError, InputError, require_finite
-from handoverkit.sim.panda import HandParams
+from handoverkit.hands import HandParams
 
 _D_SLOW_M = 0.002  # m, opening slow-down distance per finger
 

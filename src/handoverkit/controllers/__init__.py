@@ -12,36 +12,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
+from handoverkit.controllers.context import ControllerContext
 from handoverkit.errors import ConfigError
-from handoverkit.party import Party, Role
-
-
-@dataclass(frozen=True)
-class ControllerContext:
-    """What a robot controller knows before the trial starts.
-
-    Attributes:
-        role: giver or receiver.
-        object: the object's :class:`~handoverkit.objects.ObjectSpec` (the
-            fluid controller of seed 000 assumes a known mass; grasp offsets
-            say where each party holds it).
-        hand: the robot hand's parameters (max force, width, mass).
-        dt_s: control period, s.
-        start_pos: TCP start position, m; ``start_quat`` its orientation.
-        retract_pos: where to go after the handover, m.
-        t_go_s: nominal time of the start signal (the "go" cue is authoritative).
-    """
-
-    role: Role
-    object: Any
-    hand: Any
-    dt_s: float
-    start_pos: np.ndarray
-    start_quat: np.ndarray
-    retract_pos: np.ndarray
-    t_go_s: float = 0.0
+from handoverkit.party import Party
 
 
 @dataclass(frozen=True)
@@ -80,3 +53,6 @@ def make_controller(name: str, context: ControllerContext, overrides: dict[str, 
             f"controller: unknown {name!r}; valid controllers are {sorted(CONTROLLERS)}"
         )
     return entry.factory(context, dict(overrides))
+
+
+__all__ = ["CONTROLLERS", "ControllerContext", "ControllerEntry", "make_controller"]

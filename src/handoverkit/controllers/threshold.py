@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handoverkit.controllers import ControllerContext
+from handoverkit.controllers.context import ControllerContext
 from handoverkit.errors import ConfigError
 from handoverkit.estimation.handover_pose import HandoverPoseParams, HandoverPosePredictor
 from handoverkit.estimation.load_share import LoadShareEstimator, LoadShareParams
@@ -161,7 +161,7 @@ class ThresholdController:
         self._estimator = LoadShareEstimator(
             LoadShareParams(
                 object_mass_kg=float(obj.mass_kg),
-                hand_mass_kg=float(hand.mass_kg + 2.0 * hand.finger_mass_kg),
+                hand_mass_kg=float(hand.mass_kg),  # HandParams.mass_kg includes the fingers
                 p_ft_hand_com=tuple(hand.com_m),
                 p_ft_grasp=(0.0, 0.0, float(hand.tcp_z_m)),
             ),

@@ -41,7 +41,7 @@ from handoverkit import jit
 from handoverkit.errors import ConfigError, InputError, NotAvailableError, require_finite
 
 if TYPE_CHECKING:
-    from handoverkit.sim.panda import HandParams
+    from handoverkit.hands import HandParams
 
 
 @dataclass(frozen=True)

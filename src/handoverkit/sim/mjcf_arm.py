@@ -40,8 +40,9 @@ import mujoco
 import numpy as np
 
 from handoverkit.errors import ConfigError, FileFormatError, MissingFileError
+from handoverkit.hands import HandParams
 from handoverkit.sim.arm import ArmHandles
-from handoverkit.sim.panda import HandParams, _check_pose, add_hand
+from handoverkit.sim.panda import FRANKA_HAND, _check_pose, add_hand
 
 _JOINT_TYPES = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
@@ -64,7 +65,7 @@ def add_mjcf_arm(
     prefix: str = "robot/",
     base_pos: Sequence[float] = (0.0, 0.0, 0.0),
     base_quat: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
-    hand: HandParams | None = HandParams(),  # noqa: B008 (frozen, immutable)
+    hand: HandParams | None = FRANKA_HAND,
     ft_sensor: bool = True,
     torque_limits_Nm: Sequence[float] | None = None,
     keep_gravcomp: bool = False,

@@ -27,14 +27,16 @@ import numpy as np
 
 from handoverkit.control.gripper import GripperController
 from handoverkit.control.impedance import ImpedanceController, ImpedanceParams
+from handoverkit.hands import HandParams
 from handoverkit.human.behaviour import HumanParams
-from handoverkit.human.hand import HumanBody, HumanHandles, add_human_hand
-from handoverkit.objects import ObjectHandles, ObjectSpec, add_object
+from handoverkit.objects import ObjectSpec
 from handoverkit.party import Command
 from handoverkit.scenario import ScenarioConfig
 from handoverkit.sim.arm import Arm, ArmHandles
 from handoverkit.sim.contacts import ContactMonitor, PartyGeoms, subtree_geoms
-from handoverkit.sim.panda import HandParams, add_panda, apply_physics_options
+from handoverkit.sim.human_hand import HumanBody, HumanHandles, add_human_hand
+from handoverkit.sim.objects import ObjectHandles, add_object
+from handoverkit.sim.panda import add_panda, apply_physics_options
 from handoverkit.spatial import rotate
 
 

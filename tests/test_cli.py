@@ -60,20 +60,32 @@ def test_errors_are_one_line_and_exit_2(tmp_path, capsys):
 def test_list_shows_every_registry(capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    for word in ("scenarios", "controllers", "objects", "profiles", "r2h", "threshold", "bottle"):
+    words = ("scenarios", "controllers", "objects", "profiles", "threshold", "bottle")
+    for word in (*words, "r2h", "h2r", "r2r", "h2h"):
         assert word in out
 
 
-def test_synthetic_run_json_and_outputs(tmp_path):
-    out = tmp_path / "syn"
+def test_an_unwritable_output_folder_is_a_clear_error_before_the_trial(capsys):
+    assert main(["run", "r2h", "--quiet", "--out", "/proc/forbidden"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write" in err and "/proc/forbidden" in err
+    assert "Traceback" not in err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["r2r", "h2h"])
+def test_new_pairings_run_as_json(tmp_path, scenario):
+    out = tmp_path / scenario
+    cmd = [sys.executable, "-m", "handoverkit.cli", "run", scenario, "--seed", "0", "--json"]
     proc = subprocess.run(
-        [sys.executable, "-m", "handoverkit.cli", "run", "synthetic", "--json", "--out", str(out)],
+        [*cmd, "--quiet", "--out", str(out)],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=300,
         check=False,
     )
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads(proc.stdout)
+    assert metrics["success"] is True
     assert json.loads((out / "metrics.json").read_text()) == metrics
-    assert any(p.suffix == ".png" for p in out.iterdir())
+    assert (out / "trial.mcap").stat().st_size > 0 and (out / "timeline.png").exists()

@@ -12,13 +12,11 @@ import numpy as np
 import pytest
 
 from handoverkit import jit
-from handoverkit.human.profiles import sample_human
-from handoverkit.objects import get_object
-from handoverkit.party import Command, Role
+from handoverkit.party import Command
+from handoverkit.runner import build_world
 from handoverkit.scenario import ScenarioConfig
 from handoverkit.sim import contacts
 from handoverkit.sim.contacts import ContactMonitor, ContactState, PartyGeoms, subtree_geoms
-from handoverkit.sim.scene import build_scene
 
 needs_numba = pytest.mark.skipif(not jit.ENABLED, reason=jit.REASON)
 
@@ -133,15 +131,16 @@ def _box_parties(m, swapped_pads: bool = False):
 @needs_numba
 def test_kernel_matches_reference_at_every_step_of_a_handover_scene():
     """The robot holds the bottle, the human grasps it, the robot then the human let go: a drop."""
-    cfg = ScenarioConfig()
-    obj = get_object(cfg.object)
-    hp = sample_human(cfg.human_profile, np.random.default_rng(0), Role.RECEIVER)
-    sc = build_scene(cfg, obj, hp)
+    world = build_world(ScenarioConfig())
+    sc = world.scene
+    obj = sc.object_spec
+    hp = world.seats["human"].party.params
+    robot, human = sc.bodies["robot"], sc.bodies["human"]
     m, d, b = sc.model, sc.data, sc.object_body
     fast, ref = _pair(m, b, sc.contacts.parties)
     assert fast._compiled and not ref._compiled
-    p_r, q_r = sc.arm.tcp_pose()
-    p_h, q_h = sc.human_body.pose()
+    p_r, q_r = robot.arm.tcp_pose()
+    p_h, q_h = human.hand.pose()
     ff = np.array([0.0, 0.0, obj.mass_kg * 9.81, 0.0, 0.0, 0.0])
     k_r = np.array([600.0] * 3 + [30.0] * 3)
     seen = {"robot": 0, "both": 0, "human": 0, "floor": 0, "ncon1": 0}
@@ -151,10 +150,8 @@ def test_kernel_matches_reference_at_every_step_of_a_handover_scene():
         s = min(1.0, k / 300)
         robot_grip = 25.0 if k < 550 else 0.0
         human_grip = 10.0 if 350 < k < 700 else 0.0
-        sc.apply_robot_command(
-            Command(p_r, q_r, stiffness=k_r, wrench_ff=ff, grip_force_N=robot_grip)
-        )
-        sc.apply_human_command(
+        robot.apply(Command(p_r, q_r, stiffness=k_r, wrench_ff=ff, grip_force_N=robot_grip))
+        human.apply(
             Command(
                 (1 - s) * p_h + s * target,
                 q_h,
@@ -336,9 +333,7 @@ def test_warm_up_compiles_every_layout_the_scenes_use():
 def test_data_of_another_model_runs_the_reference_and_its_error():
     m, _ = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
     fast, ref = _pair(m, m.body("box").id, _box_parties(m))
-    cfg = ScenarioConfig()
-    hp = sample_human(cfg.human_profile, np.random.default_rng(0), Role.RECEIVER)
-    other = build_scene(cfg, get_object(cfg.object), hp).data  # more geoms, in contact
+    other = build_world(ScenarioConfig()).scene.data  # more geoms, in contact
     assert other.ncon > 0
     for mon in (ref, fast):
         with pytest.raises(IndexError):

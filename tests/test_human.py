@@ -26,7 +26,7 @@ from handoverkit.motion.minimum_jerk import minimum_jerk
 from handoverkit.objects import get_object
 from handoverkit.party import Command, Observation, Party, Role, TrackedPose
 from handoverkit.sim.contacts import ContactMonitor, PartyGeoms
-from handoverkit.sim.human_hand import HumanBody, add_human_hand
+from handoverkit.sim.human_hand import HumanHand, add_human_hand
 from handoverkit.sim.objects import add_object
 from handoverkit.spatial import quat_from_axis_angle, quat_mul
 
@@ -48,7 +48,7 @@ def _hand_world(params: HumanHandParams, pos=(1.0, 0.0, 1.0)) -> tuple:
     h = add_human_hand(spec, pos=pos, params=params)
     model = spec.compile()
     data = mujoco.MjData(model)
-    body = HumanBody(model, data, h, params)
+    body = HumanHand(model, data, h, params)
     mujoco.mj_forward(model, data)
     return model, data, body
 
@@ -191,7 +191,7 @@ def _lift_world(obj_name: str = "bottle") -> tuple:
     oh = add_object(spec, obj, pos=p_obj)
     model = spec.compile()
     data = mujoco.MjData(model)
-    body = HumanBody(model, data, h, hp)
+    body = HumanHand(model, data, h, hp)
     monitor = ContactMonitor(
         model, oh.body_id(model), [PartyGeoms("human", frozenset(body.geom_ids), body.pad_geom_ids)]
     )
@@ -263,13 +263,13 @@ def _twin_bodies(hp: HumanHandParams) -> tuple:
     h = add_human_hand(spec, pos=(1.0, 0.0, 1.0), params=hp)
     model = spec.compile()
     data = mujoco.MjData(model)
-    ref = HumanBody(model, data, h, hp, compiled=False)
-    ker = HumanBody(model, data, h, hp, compiled=True)
+    ref = HumanHand(model, data, h, hp, compiled=False)
+    ker = HumanHand(model, data, h, hp, compiled=True)
     mujoco.mj_forward(model, data)
     return model, data, ref, ker
 
 
-def _outputs(body: HumanBody) -> np.ndarray:
+def _outputs(body: HumanHand) -> np.ndarray:
     d = body.data
     return np.r_[
         d.xfrc_applied[body.body_id], d.ctrl[body._act], body.last_wrench, body.closing, body._q_ref
@@ -405,7 +405,7 @@ def test_twist_kernel_matches_reference_and_state_readers_return_copies() -> Non
         assert body.width_m() == float(np.sum(data.qpos[body._pad_q]))
     from handoverkit import jit
 
-    assert HumanBody(model, data, ref.handles, hp).compiled is jit.ENABLED
+    assert HumanHand(model, data, ref.handles, hp).compiled is jit.ENABLED
 
 
 # --------------------------------------------------------------------------- grip law
@@ -811,7 +811,7 @@ def test_two_simulated_humans_hand_over_a_bottle() -> None:
     oh = add_object(spec, obj, pos=p_obj0)
     model = spec.compile()
     data = mujoco.MjData(model)
-    bg, br = HumanBody(model, data, hg, pg.hand), HumanBody(model, data, hr, pr.hand)
+    bg, br = HumanHand(model, data, hg, pg.hand), HumanHand(model, data, hr, pr.hand)
     bg.set_initial_state(pg.p_world_start, Q_H, width_m=obj.grip_width_m, closed=True)
     ob = oh.body_id(model)
     mon = ContactMonitor(
@@ -833,7 +833,7 @@ def test_two_simulated_humans_hand_over_a_bottle() -> None:
             "obj": (data.xpos[ob].copy(), data.xquat[ob].copy()),
         }
 
-    def observe(body: HumanBody, me: str, other: str, cs, t: float, cues) -> Observation:
+    def observe(body: HumanHand, me: str, other: str, cs, t: float, cues) -> Observation:
         p, q = body.pose()
         old = seen[0]
         return Observation(

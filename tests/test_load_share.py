@@ -21,7 +21,7 @@ from handoverkit.mechanics import GRAVITY, split_wrench
 from handoverkit.metrics import passing_interval
 from handoverkit.motion.minimum_jerk import minimum_jerk
 from handoverkit.spatial import matrix_from_quat, quat_from_axis_angle, quat_slerp
-from handoverkit.synthetic import (
+from handoverkit.estimation.ft_stream import (
     SyntheticStreamParams,
     ft_reading_from_hand_wrench,
     synthetic_handover_stream,
@@ -524,20 +524,6 @@ def test_synthetic_stream_fault_injection_and_params() -> None:
     ):
         with pytest.raises(ConfigError):
             SyntheticStreamParams(**kwargs)
-
-
-def test_run_synthetic_demo_reports_honest_metrics() -> None:
-    from handoverkit.scenario import ScenarioConfig
-    from handoverkit.synthetic import run_synthetic_demo
-
-    result = run_synthetic_demo(ScenarioConfig(scenario="synthetic"))
-    m = result.metrics
-    json.dumps(m, allow_nan=False)
-    assert "no physics" in m["note"] and any("no physics" in n for n in result.notes)
-    assert m["alpha_error_rms"] < 0.03 and m["rejected_samples"] == 0
-    assert abs(m["passing_time_sensed_s"] - m["passing_time_s"]) < 0.015
-    assert 0.2 < m["passing_time_s"] < 0.3  # eps 0.05 band of a 0.4 s minimum-jerk ramp
-    assert "/giver/signal/alpha_hat" in result.trial.topics
 
 
 # --------------------------------------------------------------------------- compiled kernel

@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import dataclasses
 
-import mujoco
 import numpy as np
 import pytest
 
 from handoverkit.controllers import CONTROLLERS
+from handoverkit.errors import ConfigError
+from handoverkit.human.profiles import HUMAN_PROFILES
 from handoverkit.human.profiles import sample_human
 from handoverkit.metrics import compute_metrics
 from handoverkit.objects import OBJECTS
 from handoverkit.party import Command, Observation, Role
 from handoverkit.runner import RunOptions, build_world, run
-from handoverkit.scenario import ScenarioConfig
+from handoverkit.scenario import PAIRINGS, SCENARIOS, ScenarioConfig
 from handoverkit.sim.world import World
 
 _CLOCK_KEYS = (
@@ -90,8 +91,8 @@ def test_same_seed_same_metrics_and_different_seeds_differ(r2h):
     b = {k: v for k, v in again.metrics.items() if k not in _CLOCK_KEYS}
     assert a == b
     rng = np.random.default_rng
-    h0 = sample_human("nominal", rng(np.random.SeedSequence(0).spawn(2)[0]), Role.RECEIVER)
-    h1 = sample_human("nominal", rng(np.random.SeedSequence(1).spawn(2)[0]), Role.RECEIVER)
+    h0 = sample_human("nominal", rng(np.random.SeedSequence(0).spawn(3)[0]), Role.RECEIVER)
+    h1 = sample_human("nominal", rng(np.random.SeedSequence(1).spawn(3)[0]), Role.RECEIVER)
     assert h0 != h1
 
 
@@ -130,33 +131,101 @@ def test_a_giver_that_opens_early_drops_the_object():
     assert res.trial.values("/truth/object/pose")[-1, 2] < 0.5
 
 
+def _short(scenario: str, **kw) -> ScenarioConfig:
+    """A config whose trial lasts 120 ticks (cues early): for registry sweeps."""
+    return ScenarioConfig(
+        scenario=scenario, settle_s=0.01, calibration_s=0.06, timeout_s=0.12, **kw
+    )
+
+
 @pytest.mark.parametrize("name", sorted(OBJECTS))
-@pytest.mark.parametrize("scenario", ["r2h", "h2r"])
-def test_every_object_and_controller_builds_and_steps_without_nan(name, scenario):
-    for controller in CONTROLLERS:
-        cfg = ScenarioConfig(scenario=scenario, object=name, controller=controller)
-        world = _world(cfg)
-        sc = world.scene
-        m, d = sc.model, sc.data
-        obs = world._robot_obs(0.0, ())
-        world.robot.reset(obs)
-        for _ in range(50):
-            mujoco.mj_step1(m, d)
-            cmd = world.robot.step(world._robot_obs(float(d.time), ()))
-            sc.apply_robot_command(cmd)
-            mujoco.mj_step2(m, d)
-        assert np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
-        # The giver's grasp holds the object during settling: it has not fallen.
-        assert sc.object_pos()[2] > 0.5
+@pytest.mark.parametrize("scenario", sorted(SCENARIOS))
+def test_every_pairing_object_controller_and_profile_builds_and_steps_without_nan(
+    name, scenario
+):
+    """The registries tested whole: every valid scenario x object x controller x profile."""
+    pairing = PAIRINGS[scenario]
+    controllers = sorted(CONTROLLERS) if pairing.robots else ["threshold"]
+    profiles = sorted(HUMAN_PROFILES) if pairing.humans else ["nominal"]
+    for controller in controllers:
+        for profile in profiles:
+            cfg = _short(scenario, object=name, controller=controller, human_profile=profile)
+            res = _world(cfg).run()
+            tr = res.trial
+            assert res.sim_time_s > 0.11
+            for topic in tr.topics:
+                values = tr.series(topic).values
+                if isinstance(values, np.ndarray) and topic.endswith(("pose", "twist", "wrench")):
+                    assert np.all(np.isfinite(values)), (scenario, name, topic)
+            # The giver's grasp holds the object during settling: it has not fallen.
+            assert tr.values("/truth/object/pose")[-1, 2] > 0.5
+            assert tr.values("/truth/giver/contact")[-1, 0] == 1.0
+            assert set(tr.meta["parties"]) == {"giver", "receiver"}
+
+
+def test_world_takes_one_party_per_body_and_one_giver():
+    world = _world(_short("r2h"))
+    parties = {s.name: s.party for s in world.seats.values()}
+    with pytest.raises(ConfigError, match="one party for each body"):
+        World(world.scene, {"robot": parties["robot"]}, np.random.default_rng(0))
+    both_givers = {"robot": parties["robot"], "human": parties["robot"]}
+    with pytest.raises(ConfigError, match="one giver and one receiver"):
+        World(world.scene, both_givers, np.random.default_rng(0))
+    swapped = _world(_short("h2r"))  # the same bodies, the human gives
+    h2r_parties = {s.name: s.party for s in swapped.seats.values()}
+    with pytest.raises(ConfigError, match="starts with the object"):
+        World(world.scene, h2r_parties, np.random.default_rng(0))
+
+
+def test_parties_decide_at_their_own_rates():
+    """The simulated person decides at 200 Hz, the robot at 1 kHz; both act every tick."""
+    res = _world(_short("r2h")).run()
+    tr = res.trial
+    robot_us = tr.values("/giver/step_us")[:, 0]
+    human_us = tr.values("/receiver/step_us")[:, 0]
+    assert np.all(np.isfinite(robot_us))
+    decided = np.flatnonzero(np.isfinite(human_us))
+    assert np.all(np.diff(decided) == 5)  # SimulatedHuman.period_s = 5 ms
+    assert tr.meta["parties"]["giver"] == {"body": "robot", "kind": "robot", "name": "threshold"}
+    assert tr.meta["parties"]["receiver"]["kind"] == "human"
 
 
 def test_controller_sees_no_ground_truth():
     """A robot Observation carries sensor data only: no object pose, no contact wrench."""
     world = _world(ScenarioConfig(scenario="r2h"))
-    obs = world._robot_obs(0.0, ())
+    obs = world.scene.bodies["robot"].observe(0.0, ())
     assert obs.object is None and obs.image is None
     names = {f.name for f in dataclasses.fields(Observation)}
     assert not any("truth" in n for n in names)
+
+
+def test_the_threshold_estimator_knows_the_simulated_hand_mass():
+    """What the controller assumes of its hand is what the simulation built (fingers once)."""
+    world = _world(ScenarioConfig(scenario="r2h"))
+    body = world.scene.bodies["robot"]
+    controller = world.seats["robot"].party
+    assumed = controller._estimator.params.hand_mass_kg
+    assert assumed == pytest.approx(body.arm.hand_mass_kg, rel=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["r2r", "h2h"])
+def test_r2r_and_h2h_hand_over(scenario):
+    res = _run(scenario)
+    m = res.metrics
+    assert m["success"] is True and m["failure"] is None, m
+    tr = res.trial
+    assert tr.values("/truth/receiver/contact")[-1, 0] == 1.0
+    assert tr.values("/truth/giver/contact")[-1, 0] == 0.0
+    # Both parties' signals are recorded and scored.
+    kinds = {p["kind"] for p in tr.meta["parties"].values()}
+    assert kinds == ({"robot"} if scenario == "r2r" else {"human"})
+    for role in ("giver", "receiver"):
+        assert f"/{role}/ee/pose" in tr and f"/{role}/phase" in tr
+        if scenario == "r2r":
+            assert f"/{role}/ft/wrench" in tr and f"/{role}/signal/alpha_hat" in tr
+    assert m["passing_start_s"] >= m["receiver_grasp_time_s"] - 1e-9
+    assert m["passing_end_s"] <= m["giver_release_time_s"] + 1e-9
 
 
 @pytest.mark.slow

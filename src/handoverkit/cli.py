@@ -39,12 +39,12 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
         "run",
         help="run one handover trial and print its metrics",
         description=(
-            "Run one trial of SCENARIO and print a summary table of its metrics. "
-            "'r2h' (robot gives to the simulated human) and 'h2r' (human gives to "
-            "the robot) run the MuJoCo world; 'synthetic' runs the load-share "
-            "estimator on a synthetic wrench stream (no physics). With --out, "
-            "writes DIR/metrics.json, DIR/trial.mcap (opens in Foxglove) and "
-            "DIR/timeline.png."
+            "Run one trial of SCENARIO in the MuJoCo world and print a summary table "
+            "of its metrics. Pairings: 'r2h' (the robot gives to the simulated human), "
+            "'h2r' (the human gives to the robot), 'r2r' (a dual-arm robot: the "
+            "controller runs in both arms), 'h2h' (two simulated humans, no "
+            "controller). With --out, writes DIR/metrics.json, DIR/trial.mcap (opens "
+            "in Foxglove) and DIR/timeline.png."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )

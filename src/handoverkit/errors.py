@@ -40,6 +40,10 @@ class MissingFileError(HandoverError, FileNotFoundError):
     """A file the caller named does not exist."""
 
 
+class OutputError(HandoverError, OSError):
+    """An output (a folder, a file) cannot be written where the caller asked."""
+
+
 class NotAvailableError(HandoverError):
     """A feature is not part of this installation or not implemented yet.
 

@@ -148,7 +148,13 @@ class Command:
 
 @runtime_checkable
 class Party(Protocol):
-    """A handover participant: a robot controller or a simulated human."""
+    """A handover participant: a robot controller or a simulated human.
+
+    A party may decide at its own rate: one with a ``period_s`` attribute
+    (seconds) is stepped once per period (the simulated human: 5 ms), one
+    without it at every control tick (1 ms); between its decisions its body
+    keeps acting on the last command.
+    """
 
     role: Role
 

@@ -10,14 +10,15 @@ then a TOML file, then flags), runs the scenario, scores it with
 * ``trial.mp4`` with ``video=True`` where an OpenGL context is available.
 
 Random streams: the trial seed is split with ``numpy.random.SeedSequence``
-into independent streams for the human's parameters and the sensors, so
-changing a sensor's noise does not change the partner.
+into independent streams for the people's parameters and the sensors, so
+changing a sensor's noise does not change the partner (:func:`build_world`).
 """
 
 from __future__ import annotations
 
 import json
 import re
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from handoverkit.config import load_toml, replace_from_dict
-from handoverkit.errors import ConfigError, MissingFileError
+from handoverkit.errors import ConfigError, MissingFileError, OutputError
 from handoverkit.scenario import SCENARIOS, ScenarioConfig
 from handoverkit.trial import Trial
 
@@ -60,11 +61,11 @@ class RunResult:
 
 def build_config(options: RunOptions) -> ScenarioConfig:
     """Defaults, then the TOML file, then the flags (later wins)."""
-    config = ScenarioConfig(scenario=options.scenario) if options.scenario in SCENARIOS else None
-    if config is None:
+    if options.scenario not in SCENARIOS:
         raise ConfigError(
             f"scenario: unknown {options.scenario!r}; valid scenarios are {sorted(SCENARIOS)}"
         )
+    config = ScenarioConfig(scenario=options.scenario)
     if options.config_path is not None:
         table = load_toml(options.config_path)
         table.pop("scenario", None)  # the command line names the scenario
@@ -99,7 +100,15 @@ def _prepare_out(out_dir: Path | None) -> Path | None:
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise MissingFileError(f"--out {str(out_dir)!r} exists and is not a folder")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out_dir):
+            pass  # the folder takes files: fail now, not after the trial
+    except OSError as exc:
+        raise OutputError(
+            f"--out {str(out_dir)!r}: cannot write there ({exc.strerror or exc}); "
+            "choose a folder you can write to"
+        ) from None
     return out_dir
 
 
@@ -117,12 +126,7 @@ def run(options: RunOptions) -> RunResult:
     """Run one trial as described by ``options``; see the module docstring."""
     config = build_config(options)
     out_dir = _prepare_out(options.out_dir)
-    if config.scenario == "synthetic":
-        from handoverkit.synthetic import run_synthetic_demo
-
-        result = run_synthetic_demo(config, out_dir)
-    else:
-        result = _run_world(config, out_dir, options)
+    result = _run_world(config, out_dir, options)
     if out_dir is not None:
         result.files["metrics"] = write_json_atomic(result.metrics, out_dir / "metrics.json")
     return result
@@ -134,12 +138,19 @@ def build_world(
 ) -> World:
     """The world of one trial of ``config``, ready to :meth:`~World.run`.
 
-    Builds the object, samples the simulated person from the trial's seed,
-    assembles the scene and the registered robot controller.
+    Builds the object, samples the simulated people from the trial's seed,
+    assembles the scene of the pairing and one party per body: the
+    registered robot controller for each robot (both arms in ``r2r``), a
+    :class:`~handoverkit.human.behaviour.SimulatedHuman` for each person.
+
+    Random streams: ``SeedSequence(seed).spawn(3)`` gives the person of
+    ``r2h``/``h2r`` (and the receiving person of ``h2h``), the sensors, and the
+    giving person of ``h2h``, so changing a sensor's noise does not change the
+    partner, and r2h and h2r with one seed face the same person.
 
     Args:
-        config: the scenario (``r2h`` or ``h2r``).
-        robot_wrapper: optional function applied to the robot controller (to
+        config: the scenario.
+        robot_wrapper: optional function applied to each robot controller (to
             compose behaviour around a registered controller, or to inject a
             fault in a test).
     """
@@ -147,44 +158,56 @@ def build_world(
     from handoverkit.human.behaviour import SimulatedHuman
     from handoverkit.human.profiles import sample_human
     from handoverkit.objects import get_object, objects_from_tables
-    from handoverkit.party import Role
+    from handoverkit.scenario import facing_human
+    from handoverkit.sim import world as sim_world
     from handoverkit.sim.scene import build_scene
 
     extra = objects_from_tables(config.objects) if config.objects else None
     obj = get_object(config.object, extra)
-    seq_human, seq_sensors = np.random.SeedSequence(config.seed).spawn(2)
-    robot_role = Role.GIVER if config.scenario == "r2h" else Role.RECEIVER
-    human_role = robot_role.other
-    human_params = sample_human(config.human_profile, np.random.default_rng(seq_human), human_role)
-    if config.human:
-        human_params = replace_from_dict(human_params, config.human, where="human")
-    scene = build_scene(config, obj, human_params)
-    context = ControllerContext(
-        role=robot_role,
-        object=obj,
-        hand=scene.hand_params,
-        dt_s=float(scene.model.opt.timestep),
-        start_pos=np.asarray(config.robot.start_pos, dtype=float),
-        start_quat=np.asarray(config.robot.start_quat, dtype=float),
-        retract_pos=np.asarray(config.robot.retract_pos, dtype=float),
-        t_go_s=config.t_go_s,
-    )
-    robot = make_controller(config.controller, context, config.controller_params)
-    human = SimulatedHuman(human_params, human_role, obj=obj)
+    seq_human, seq_sensors, seq_human_b = np.random.SeedSequence(config.seed).spawn(3)
+    pairing = config.pairing
+    humans = {}
+    for name in pairing.humans:
+        role = pairing.role_of(name)
+        seq = seq_human_b if name == "human_b" else seq_human
+        params = sample_human(config.human_profile, np.random.default_rng(seq), role)
+        if config.human:
+            params = replace_from_dict(params, config.human, where="human")
+        humans[name] = facing_human(params) if name == "human_b" else params
+    scene = build_scene(config.scene_spec(obj, humans))
+    parties: dict[str, Party] = {}
+    controllers: dict[str, str] = {}
+    for name, kind in pairing.bodies:
+        role = pairing.role_of(name)
+        if kind == "human":
+            parties[name] = SimulatedHuman(humans[name], role, obj=obj)
+            continue
+        rc = config.robot_config(name)
+        context = ControllerContext(
+            role=role,
+            object=obj,
+            hand=scene.bodies[name].hand,  # type: ignore[union-attr]
+            dt_s=float(scene.model.opt.timestep),
+            start_pos=np.asarray(rc.start_pos, dtype=float),
+            start_quat=np.asarray(rc.start_quat, dtype=float),
+            retract_pos=np.asarray(rc.retract_pos, dtype=float),
+            t_go_s=config.t_go_s,
+        )
+        robot = make_controller(config.controller, context, config.controller_params)
+        parties[name] = robot_wrapper(robot) if robot_wrapper is not None else robot
+        controllers[name] = config.controller
     meta = {
         "seed": config.seed,
         "scenario": config.scenario,
-        "controller": config.controller,
+        "controller": config.controller if controllers else None,
         "object": config.object,
-        "human_profile": config.human_profile,
+        "human_profile": config.human_profile if humans else None,
         "object_inertia_com": np.asarray(obj.inertia_com).tolist(),
         "config": _config_meta(config),
     }
-    if robot_wrapper is not None:
-        robot = robot_wrapper(robot)
-    from handoverkit.sim import world as sim_world
-
-    return sim_world.World(scene, robot, human, np.random.default_rng(seq_sensors), meta)
+    return sim_world.World(
+        scene, parties, np.random.default_rng(seq_sensors), timing=config.timing, meta=meta
+    )
 
 
 def _run_world(config: ScenarioConfig, out_dir: Path | None, options: RunOptions) -> RunResult:

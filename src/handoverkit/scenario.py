@@ -1,79 +1,237 @@
-"""Scenario configuration: one frozen dataclass tree for a whole trial.
+"""Scenario configuration: one frozen dataclass tree for a whole trial, and the pairings.
 
 ``ScenarioConfig`` is what ``handoverkit run`` builds from its flags and an
 optional TOML file (see :mod:`handoverkit.config`), and what the Python API
-takes. Geometry convention of every scene: the robot base stands at the
-origin on a 0.45 m pedestal facing +x; the human stands 1.0-1.3 m away facing
--x; the hands' approach axes are +x (robot) and -x (human) and both close
-along world y; the object is upright, the giver holding its upper part and
-the receiver its lower part (see :class:`handoverkit.objects.ObjectSpec`).
+takes. Its :attr:`~ScenarioConfig.scenario` names a **pairing**
+(:data:`PAIRINGS`): which bodies the scene has, which of them gives and
+which receives.
+
+Geometry of the scenes (world z up):
+
+* ``r2h`` / ``h2r``: the robot base stands at the origin on a 0.45 m pedestal
+  facing ``+x``; the person stands 1.0-1.3 m away facing ``-x``; the hands'
+  approach axes are ``+x`` (robot) and ``-x`` (person) and both close along
+  world ``y``.
+* ``r2r``: two Pandas on a shared torso, their bases 0.5 m apart along ``x``,
+  both facing ``+y`` like seed 001's dual-arm robot; the right arm
+  (``x > 0``) hands the object to the left one; their hands approach along
+  ``-x`` (right) and ``+x`` (left) and close along world ``y``.
+* ``h2h``: two simulated people facing each other along ``x``: ``human``
+  stands where it does in r2h and receives; ``human_b`` stands at the robot's
+  place, mirrored, and gives (seed 000's demonstrations are recorded from it).
+
+In every scene the object is upright, the giver holding its upper part and
+the receiver its lower part (see :class:`handoverkit.objects.ObjectSpec`), and
+the object frame is the world frame at the start.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from handoverkit.control.gripper import GripperParams
+from handoverkit.control.impedance import ImpedanceParams
 from handoverkit.errors import ConfigError
-from handoverkit.sim.sensors import SENSOR_PRESETS, SensorParams
+from handoverkit.hands import HANDS, get_hand
+from handoverkit.human.behaviour import HumanParams
+from handoverkit.objects import ObjectSpec
+from handoverkit.party import Role
+from handoverkit.sim.scene import HumanBodySpec, RobotBodySpec, SceneSpec
+from handoverkit.sim.sensors import SensorsConfig
+from handoverkit.sim.world import TrialTiming
 
-SCENARIOS: dict[str, str] = {
-    "r2h": "robot gives the object to the simulated human (MuJoCo world)",
-    "h2r": "the simulated human gives the object to the robot (MuJoCo world)",
-    "synthetic": "load-share estimator on a synthetic wrench stream (no physics)",
+__all__ = [
+    "PAIRINGS",
+    "Q_WORLD_ROBOT_HAND",
+    "SCENARIOS",
+    "DualArmConfig",
+    "Pairing",
+    "RobotConfig",
+    "ScenarioConfig",
+    "SensorsConfig",
+    "facing_human",
+]
+
+
+@dataclass(frozen=True)
+class Pairing:
+    """Who is in a scene and who gives.
+
+    Attributes:
+        name: the scenario's name.
+        description: one line for ``handoverkit list``.
+        bodies: ``(body name, kind)`` in scene order, kind ``"robot"`` or ``"human"``.
+        giver: the body that starts with the object.
+    """
+
+    name: str
+    description: str
+    bodies: tuple[tuple[str, str], ...]
+    giver: str
+
+    def role_of(self, body: str) -> Role:
+        """The role of ``body`` in this pairing."""
+        return Role.GIVER if body == self.giver else Role.RECEIVER
+
+    @property
+    def robots(self) -> tuple[str, ...]:
+        """Names of the robot bodies."""
+        return tuple(n for n, k in self.bodies if k == "robot")
+
+    @property
+    def humans(self) -> tuple[str, ...]:
+        """Names of the simulated people."""
+        return tuple(n for n, k in self.bodies if k == "human")
+
+
+PAIRINGS: dict[str, Pairing] = {
+    p.name: p
+    for p in (
+        Pairing(
+            "r2h",
+            "the robot gives the object to the simulated human",
+            (("robot", "robot"), ("human", "human")),
+            "robot",
+        ),
+        Pairing(
+            "h2r",
+            "the simulated human gives the object to the robot",
+            (("robot", "robot"), ("human", "human")),
+            "human",
+        ),
+        Pairing(
+            "r2r",
+            "dual-arm robot: the right Panda hands the object to the left one (seed 001)",
+            (("right", "robot"), ("left", "robot")),
+            "right",
+        ),
+        Pairing(
+            "h2h",
+            "two simulated humans (seed 000's demonstrations); no controller",
+            (("human_b", "human"), ("human", "human")),
+            "human_b",
+        ),
+    )
 }
+"""The registered pairings by scenario name."""
+
+SCENARIOS: dict[str, str] = {name: p.description for name, p in PAIRINGS.items()}
+"""Scenario name -> one line (``handoverkit list``)."""
 
 # Orientation of the robot's hand at the handover: approach axis (local +z)
 # along world +x, closing axis (local y) along world y: a +90 deg turn about y.
 Q_WORLD_ROBOT_HAND = (float(np.cos(np.pi / 4)), 0.0, float(np.sin(np.pi / 4)), 0.0)
+# Approach along world -x, closing along y, local x up: a -90 deg turn about y.
+_Q_WORLD_HAND_MINUS_X = (float(np.cos(np.pi / 4)), 0.0, -float(np.sin(np.pi / 4)), 0.0)
+# A base turned to face +y: +90 deg about z.
+_Q_FACE_PLUS_Y = (float(np.cos(np.pi / 4)), 0.0, 0.0, float(np.sin(np.pi / 4)))
+
+
+def _vec3(where: str, v: object) -> None:
+    a = np.asarray(v, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ConfigError(f"{where}: expected 3 finite numbers, got {v!r}")
+
+
+def _unit_quat(where: str, v: object) -> None:
+    q = np.asarray(v, dtype=float)
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-6:
+        raise ConfigError(f"{where}: expected a unit quaternion (w, x, y, z), got {v!r}")
 
 
 @dataclass(frozen=True)
 class RobotConfig:
-    """Placement and hand of the robot.
+    """Placement, hand and low-level laws of one robot.
 
     Attributes:
         base_pos: robot base position, m (on a 0.45 m pedestal: the Panda reaches a
             horizontal, forward-facing grasp at 0.9-1.15 m from there).
-        hand: hand preset name (``"wsg50"``, the default: its 0.11 m stroke leaves
-            the tracking error of a handover room around a bottle; or ``"franka"``,
-            0.08 m).
+        base_quat: base orientation ``(w, x, y, z)`` (identity: facing ``+x``).
+        hand: hand preset name (:data:`handoverkit.hands.HANDS`: ``"wsg50"``, the
+            default: its 0.11 m stroke leaves the tracking error of a handover room
+            around a bottle; or ``"franka"``, 0.08 m). The one place a hand is chosen.
         start_pos: TCP start position, m.
         start_quat: TCP start orientation ``(w, x, y, z)``.
         retract_pos: where the robot goes after the handover, m.
+        impedance: gains of the Cartesian impedance law (``[robot.impedance]``
+            in TOML); ``q_nullspace`` unset holds the start configuration.
+        gripper: the gripper force law's parameters.
     """
 
     base_pos: tuple[float, float, float] = (0.0, 0.0, 0.45)
+    base_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
     hand: str = "wsg50"
     start_pos: tuple[float, float, float] = (0.35, 0.0, 0.95)
     start_quat: tuple[float, float, float, float] = Q_WORLD_ROBOT_HAND
     retract_pos: tuple[float, float, float] = (0.30, 0.0, 0.95)
+    impedance: ImpedanceParams = field(default_factory=ImpedanceParams)
+    gripper: GripperParams = field(default_factory=GripperParams)
 
     def __post_init__(self) -> None:
         for name in ("base_pos", "start_pos", "retract_pos"):
-            v = np.asarray(getattr(self, name), dtype=float)
-            if v.shape != (3,) or not np.all(np.isfinite(v)):
-                raise ConfigError(f"RobotConfig.{name}: expected 3 finite numbers, got {v!r}")
-        q = np.asarray(self.start_quat, dtype=float)
-        if q.shape != (4,) or abs(np.linalg.norm(q) - 1.0) > 1e-6:
+            _vec3(f"RobotConfig.{name}", getattr(self, name))
+        _unit_quat("RobotConfig.start_quat", self.start_quat)
+        _unit_quat("RobotConfig.base_quat", self.base_quat)
+        if self.hand not in HANDS:
             raise ConfigError(
-                "RobotConfig.start_quat: expected a unit quaternion (w, x, y, z), "
-                f"got {self.start_quat!r}"
+                f"RobotConfig.hand: expected one of {sorted(HANDS)}, got {self.hand!r}"
             )
-        if self.hand not in ("franka", "wsg50"):
-            raise ConfigError(f"RobotConfig.hand: expected 'franka' or 'wsg50', got {self.hand!r}")
+
+    def body(self, name: str) -> RobotBodySpec:
+        """This robot as a scene body named ``name``."""
+        return RobotBodySpec(
+            name=name,
+            base_pos=self.base_pos,
+            base_quat=self.base_quat,
+            hand=get_hand(self.hand),
+            start_pos=self.start_pos,
+            start_quat=self.start_quat,
+            impedance=self.impedance,
+            gripper=self.gripper,
+        )
+
+
+def _right_arm() -> RobotConfig:
+    return RobotConfig(
+        base_pos=(0.25, 0.0, 0.45),
+        base_quat=_Q_FACE_PLUS_Y,
+        start_pos=(0.17, 0.45, 0.95),
+        start_quat=_Q_WORLD_HAND_MINUS_X,
+        retract_pos=(0.25, 0.40, 0.95),
+    )
+
+
+def _left_arm() -> RobotConfig:
+    return RobotConfig(
+        base_pos=(-0.25, 0.0, 0.45),
+        base_quat=_Q_FACE_PLUS_Y,
+        start_pos=(-0.25, 0.45, 0.95),
+        start_quat=Q_WORLD_ROBOT_HAND,
+        retract_pos=(-0.30, 0.40, 0.95),
+    )
 
 
 @dataclass(frozen=True)
-class SensorsConfig:
-    """Rates, latencies and noise of every simulated sensor (see sim.sensors)."""
+class DualArmConfig:
+    """The ``r2r`` robot: two Pandas on a shared torso (seed 001's dual-arm set-up).
 
-    ft: SensorParams = SENSOR_PRESETS["ft"]
-    finger: SensorParams = SENSOR_PRESETS["finger"]
-    tracker: SensorParams = SENSOR_PRESETS["tracker"]
-    vision: SensorParams = SENSOR_PRESETS["vision"]
+    The bases stand 0.5 m apart along ``x`` at the torso's shoulders, both
+    facing ``+y``; the right arm (``x = +0.25``) starts holding the object with
+    its hand pointing at the left arm, which waits open with its hand pointing
+    back. Seed 001's robot carries a soft hand that needs about 0.8 s to open;
+    here both hands are the preset named in each arm's config.
+
+    Attributes:
+        right: the giving arm.
+        left: the receiving arm.
+    """
+
+    right: RobotConfig = field(default_factory=_right_arm)
+    left: RobotConfig = field(default_factory=_left_arm)
 
 
 @dataclass(frozen=True)
@@ -81,20 +239,22 @@ class ScenarioConfig:
     """Everything that defines one trial.
 
     Attributes:
-        scenario: ``"r2h"``, ``"h2r"`` or ``"synthetic"``.
-        controller: robot controller name (``handoverkit list controllers``).
+        scenario: a pairing of :data:`PAIRINGS` (``r2h``, ``h2r``, ``r2r``, ``h2h``).
+        controller: robot controller name (``handoverkit list controllers``); in
+            ``r2r`` it drives both arms, in ``h2h`` it is unused.
         object: object name from the registry, or one defined in ``objects``.
         seed: the trial's seed; every random draw derives from it.
-        human_profile: simulated human profile name.
+        human_profile: simulated human profile name (both people in ``h2h``).
         timeout_s: the trial ends unfinished after this long, s.
         settle_s: physics settling before calibration (grip closes), s.
         calibration_s: static period for F/T calibration (seed 000 VI-2), s.
         hold_after_s: how long the receiver must hold the object alone
             before the trial ends as complete, s.
-        robot: robot placement and hand.
+        robot: the robot of ``r2h`` and ``h2r``.
+        dual_arm: the two robots of ``r2r``.
         sensors: sensor models.
         controller_params: overrides of the controller's parameter dataclass.
-        human: overrides of the sampled human parameters.
+        human: overrides of the sampled human parameters (both people in ``h2h``).
         objects: user objects (``[objects.NAME]`` tables, see objects.py).
     """
 
@@ -108,15 +268,16 @@ class ScenarioConfig:
     calibration_s: float = 0.5
     hold_after_s: float = 0.8
     robot: RobotConfig = field(default_factory=RobotConfig)
+    dual_arm: DualArmConfig = field(default_factory=DualArmConfig)
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     controller_params: dict[str, Any] = field(default_factory=dict)
     human: dict[str, Any] = field(default_factory=dict)
     objects: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.scenario not in SCENARIOS:
+        if self.scenario not in PAIRINGS:
             raise ConfigError(
-                f"scenario: unknown {self.scenario!r}; valid scenarios are {sorted(SCENARIOS)}"
+                f"scenario: unknown {self.scenario!r}; valid scenarios are {sorted(PAIRINGS)}"
             )
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ConfigError(f"seed: expected a non-negative integer, got {self.seed!r}")
@@ -131,6 +292,85 @@ class ScenarioConfig:
             )
 
     @property
+    def pairing(self) -> Pairing:
+        """The pairing this scenario names."""
+        return PAIRINGS[self.scenario]
+
+    @property
     def t_go_s(self) -> float:
         """Time of the start signal: after settling and calibration."""
         return self.settle_s + self.calibration_s
+
+    @property
+    def timing(self) -> TrialTiming:
+        """The trial's cues and limits."""
+        return TrialTiming(
+            settle_s=self.settle_s,
+            calibration_s=self.calibration_s,
+            timeout_s=self.timeout_s,
+            hold_after_s=self.hold_after_s,
+        )
+
+    def robot_config(self, body: str) -> RobotConfig:
+        """The config of the robot body named ``body``."""
+        if self.scenario == "r2r":
+            if body not in ("right", "left"):
+                raise ConfigError(f"r2r: no robot {body!r}; robots are ['left', 'right']")
+            return self.dual_arm.right if body == "right" else self.dual_arm.left
+        if body != "robot":
+            raise ConfigError(f"{self.scenario}: no robot {body!r}; robots are ['robot']")
+        return self.robot
+
+    def scene_spec(self, obj: ObjectSpec, humans: dict[str, HumanParams]) -> SceneSpec:
+        """The scene of this scenario, with ``humans`` (body name -> the sampled person)."""
+        bodies: list[RobotBodySpec | HumanBodySpec] = []
+        for name, kind in self.pairing.bodies:
+            if kind == "robot":
+                bodies.append(self.robot_config(name).body(name))
+            else:
+                h = humans[name]
+                bodies.append(HumanBodySpec(name, h.hand, h.p_world_start, h.q_world_hand))
+        torso = None
+        camera: dict[str, Any] = {}
+        if self.scenario == "r2r":
+            r, left = self.dual_arm.right.base_pos, self.dual_arm.left.base_pos
+            cx, cy = 0.5 * (r[0] + left[0]), 0.5 * (r[1] + left[1]) - 0.15
+            top = max(r[2], left[2])
+            torso = ((cx, cy, 0.5 * top), (0.5 * abs(r[0] - left[0]) + 0.12, 0.1, 0.5 * top))
+            camera = {
+                "camera_pos": (1.3, 1.6, 1.5),
+                "camera_xyaxes": (-0.78, 0.62, 0, -0.3, -0.38, 0.87),
+            }
+        return SceneSpec(
+            name=f"handover_{self.scenario}",
+            bodies=tuple(bodies),
+            object=obj,
+            giver=self.pairing.giver,
+            sensors=self.sensors,
+            torso=torso,
+            **camera,
+        )
+
+
+def facing_human(params: HumanParams) -> HumanParams:
+    """A person drawn for the ``+x`` side, moved to face it from the robot's side.
+
+    The person's sampled geometry (its stand distance ``s`` from the origin,
+    hand start, handover location) is mirrored by ``x -> s - x, y -> -y``
+    (a half turn about the vertical through ``x = s / 2``): the person then
+    stands at the origin, where the robot stands in r2h, facing ``+x``, and
+    its handover location stays at the same fraction of the distance.
+    """
+    s = params.stand_distance_m
+
+    def mirror(p: tuple[float, float, float]) -> tuple[float, float, float]:
+        return (s - p[0], -p[1], p[2])
+
+    w, x, y, z = params.q_world_hand
+    q = (-z, -y, x, w)  # a half turn about world z, (0, 0, 0, 1) (x) (w, x, y, z)
+    return dataclasses.replace(
+        params,
+        p_world_start=mirror(params.p_world_start),
+        p_world_handover=mirror(params.p_world_handover),
+        q_world_hand=q,
+    )

@@ -39,6 +39,7 @@ larger; :class:`GripperController` refuses a hand that breaks the bound.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -46,6 +47,27 @@ from handoverkit.errors import ConfigError, InputError, require_finite
 from handoverkit.hands import HandParams
 
 _D_SLOW_M = 0.002  # m, opening slow-down distance per finger
+
+
+@dataclass(frozen=True)
+class GripperParams:
+    """Parameters of the gripper force law (see the module docstring).
+
+    Attributes:
+        touch_force_N: light contact force a finger may press with while the
+            other finger is still travelling, N (``F_touch``).
+    """
+
+    touch_force_N: float = 1.0  # N
+
+    def __post_init__(self) -> None:
+        v = self.touch_force_N
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, int | float)
+            or not (math.isfinite(v) and v >= 0)
+        ):
+            raise ConfigError(f"GripperParams.touch_force_N: expected a number >= 0 N, got {v!r}")
 
 
 class GripperController:

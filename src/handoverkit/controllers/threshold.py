@@ -6,7 +6,9 @@ pose and stops at a distance of 0.1 m from it. The robot waits until the
 sensed load share is lower than a hand-tuned threshold of alpha_g = 0.2 and
 then completely opens the hand in an open-loop fashion." As **receiver** it
 does the mirror: approach the object in the partner's hand with the hand
-open, close when the fingers touch it, and pull back once it is grasped.
+open, close when the fingers touch it, and pull back once it is grasped,
+taking the object's known weight (a feed-forward ramp to ``m_o g``) so that a
+giver waiting for its load to drop, such as a robot, feels it go.
 
 Everything it uses is sensed: the partner's hand from the tracker (the
 handover pose is predicted from it, seed 000 V-C), its own load share from
@@ -26,6 +28,7 @@ from handoverkit.controllers.context import ControllerContext
 from handoverkit.errors import ConfigError
 from handoverkit.estimation.handover_pose import HandoverPoseParams, HandoverPosePredictor
 from handoverkit.estimation.load_share import LoadShareEstimator, LoadShareParams
+from handoverkit.mechanics import GRAVITY
 from handoverkit.motion.target_shaper import TargetShaper
 from handoverkit.party import Command, Observation, Role
 from handoverkit.spatial import rotate
@@ -56,6 +59,15 @@ class ThresholdParams:
             this long (or closed past the object) opens and approaches again, s.
         ft_contact_N: wrist force (tared, empty hand) that a receiver's final
             advance takes as touching the object, N.
+        carry_ramp_s: once grasped, a receiver takes the load before it pulls:
+            over this long it ramps an upward feed-forward force to the
+            object's known weight ``m_o g`` and raises its hand by
+            ``raise_m`` (the mirror of the giver's wait for its load to drop:
+            a giver that releases on its sensed load share, such as a robot,
+            feels it go; without it two stiff hands pull on one object, a
+            stalemate), s. 0 pulls at once, without feed-forward.
+        raise_m: how far a receiver raises its hand while taking the load, m
+            (the human receiver ends higher too, seed 000 Fig. 7).
         stiffness: Cartesian stiffness ``[k_p x3, k_o x3]``, N/m and N m/rad.
     """
 
@@ -72,6 +84,8 @@ class ThresholdParams:
     stall_s: float = 0.25
     grasp_timeout_s: float = 1.0
     ft_contact_N: float = 3.0
+    carry_ramp_s: float = 0.3
+    raise_m: float = 0.02
     stiffness: tuple[float, ...] = (600.0, 600.0, 600.0, 30.0, 30.0, 30.0)
 
     def __post_init__(self) -> None:
@@ -93,6 +107,8 @@ class ThresholdParams:
             "stall_s",
             "grasp_timeout_s",
             "ft_contact_N",
+            "carry_ramp_s",
+            "raise_m",
         ):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -128,7 +144,7 @@ class ThresholdController:
 
     Receiver phases: ``calibrate`` -> ``approach`` (to a pre-grasp pose, then
     advancing as deep as the hand allows) -> ``close`` (on finger contact, a
-    wrist-force bump, a stall or arrival) -> ``pull``; a grasp that misses goes
+    wrist-force bump, a stall or arrival) -> ``take`` (the load) -> ``pull``; a grasp that misses goes
     ``close`` -> ``reopen`` -> ``approach`` and tries again.
 
     Before the "go" cue the arm holds its start pose; between
@@ -168,6 +184,8 @@ class ThresholdController:
             compiled=compiled,
         )
         self._stiffness = np.asarray(self.params.stiffness, dtype=float)
+        self._weight_N = -float(obj.mass_kg) * float(GRAVITY[2])  # m_o g, N
+        self._zero6 = np.zeros(6)
         self._dt_s = float(context.dt_s)
         self._q_hand = np.asarray(context.start_quat, dtype=float)
         self._shaper = TargetShaper(
@@ -279,11 +297,18 @@ class ThresholdController:
         p_cmd, v_cmd = self._shaper.step(self._goal, self._dt_s)
         twist = np.zeros(6)
         twist[:3] = v_cmd
+        ff = self._zero6
+        ramp_s = self.params.carry_ramp_s
+        if self.phase in ("take", "pull") and ramp_s > 0.0:
+            ramp = (t - self._t_phase) / ramp_s if self.phase == "take" else 1.0
+            ff = np.zeros(6)
+            ff[2] = self._weight_N * (ramp if ramp < 1.0 else 1.0)
         return Command(
             p_world_target=p_cmd.copy(),
             q_world_target=self._q_hand,
             twist_target=twist,
             stiffness=self._stiffness,
+            wrench_ff=ff,
             grip_force_N=self._grip,
             phase=self.phase,
             signals={
@@ -366,13 +391,16 @@ class ThresholdController:
             # approach again instead of waiting forever with an empty hand.
             missed = obs.gripper_width_m < self._obj.grip_width_m - 0.01
             if grasped:
-                self._goal = obs.p_world_ee - approach_axis * p.pull_distance_m
-                self._enter("pull", t)
+                self._goal = obs.p_world_ee + np.array([0.0, 0.0, p.raise_m])
+                self._enter("take", t)
             elif missed or t - self._t_phase > p.grasp_timeout_s:
                 self._grip = 0.0
                 self._final = False
                 self._goal = obs.p_world_ee - approach_axis * p.pregrasp_m
                 self._enter("reopen", t)
+        elif self.phase == "take" and t - self._t_phase >= p.carry_ramp_s:
+            self._goal = self._goal - approach_axis * p.pull_distance_m
+            self._enter("pull", t)
         elif self.phase == "reopen":
             if obs.gripper_width_m >= self.context.hand.max_width_m - 0.005:
                 self._n_retries += 1

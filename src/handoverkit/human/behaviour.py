@@ -6,7 +6,8 @@ opening; the normal and tangential force on each finger pad; the robot's hand
 and the object as seen, about 60 Hz with 0.1 s latency; the ``"go"`` cue) and
 knows the :class:`~handoverkit.objects.ObjectSpec` (where to grasp it, what it
 weighs). Its :class:`~handoverkit.party.Command` goes to
-:class:`~handoverkit.human.hand.HumanBody`, the compliant arm and grip.
+:class:`~handoverkit.sim.human_hand.HumanHand` in the simulation (the compliant arm
+and grip), or whatever drives a real hand.
 
 What it feels as **load** is the sum of the pads' tangential (friction) force
 magnitudes, low-pass filtered (``load_filter_s``): humans sense load as shear
@@ -330,7 +331,14 @@ class SimulatedHuman:
         obj: the object being handed over (the person knows where to hold it
             and roughly what it weighs).
         name: for summaries.
+
+    Attributes:
+        period_s: the person decides every 5 ms (200 Hz, well above human
+            sensorimotor bandwidth); its compliant arm acts on the hand at
+            every physics tick with the latest command.
     """
+
+    period_s = 0.005
 
     def __init__(
         self,

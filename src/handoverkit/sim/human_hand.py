@@ -3,7 +3,7 @@
 Its parameters are :class:`handoverkit.human.hand.HumanHandParams` (no
 simulator there); this module builds the model and runs it.
 
-Model (built by :func:`add_human_hand`, run by :class:`HumanBody`):
+Model (built by :func:`add_human_hand`, run by :class:`HumanHand`):
 
 * **Hand body** ``{prefix}hand`` on a **free joint**. Its frame *is* the grasp
   frame (site ``{prefix}grasp`` at its origin): local ``+z`` is the approach
@@ -26,7 +26,7 @@ Model (built by :func:`add_human_hand`, run by :class:`HumanBody`):
   two pads are independent (a thumb and fingers, not a linked gripper) and do
   not collide with each other. The fingers joining pads and palm are not
   modelled as geometry.
-* **Arm**: not a body. :meth:`HumanBody.apply` pushes the hand toward the
+* **Arm**: not a body. :meth:`HumanHand.apply` pushes the hand toward the
   commanded pose with the arm's spring-damper, by forces only
   (``data.xfrc_applied``; ``qpos`` is never written during a trial)::
 
@@ -35,12 +35,12 @@ Model (built by :func:`add_human_hand`, run by :class:`HumanBody`):
 
   about the grasp point, with ``K``, ``D`` from the :class:`Command`
   (``damping=None``: critically damped from the hand's mass and its inertia
-  about the CoM, see :meth:`HumanBody.critical_damping`). The hand's own
+  about the CoM, see :meth:`HumanHand.critical_damping`). The hand's own
   weight is cancelled exactly by MuJoCo gravity compensation (``gravcomp = 1``
   on the hand and pad bodies); the weight of a held object is not, it is
   carried by the spring and by the ``wrench_ff`` the behaviour sends.
 
-:meth:`HumanBody.apply` runs every physics tick, so it evaluates this law in a
+:meth:`HumanHand.apply` runs every physics tick, so it evaluates this law in a
 compiled kernel (:mod:`handoverkit.jit`); the numpy implementation stays as the
 reference (``compiled=False``) and the two agree to rounding.
 
@@ -71,7 +71,7 @@ from handoverkit.human.hand import Q_WORLD_HUMAN_HAND, HumanHandParams
 from handoverkit.party import Command
 from handoverkit.spatial import cross3, quat_error, quat_error_scalars
 
-__all__ = ["HumanBody", "HumanHandles", "add_human_hand"]
+__all__ = ["HumanHand", "HumanHandles", "add_human_hand"]
 
 
 @dataclass(frozen=True)
@@ -211,7 +211,7 @@ def add_human_hand(
     )
 
 
-class HumanBody:
+class HumanHand:
     """Runtime of the human hand in a compiled model: arm forces and grip.
 
     Call :meth:`apply` once per physics step with the human's
@@ -250,7 +250,7 @@ class HumanBody:
         def idx(kind: mujoco.mjtObj, name: str) -> int:
             i = int(mujoco.mj_name2id(model, kind, name))
             if i < 0:
-                raise ConfigError(f"HumanBody: no {kind.name[6:].lower()} named {name!r} in model")
+                raise ConfigError(f"HumanHand: no {kind.name[6:].lower()} named {name!r} in model")
             return i
 
         self.body_id = idx(obj.mjOBJ_BODY, handles.body)
@@ -356,7 +356,7 @@ class HumanBody:
         q = np.asarray(q_world, dtype=float)
         if p.shape != (3,) or q.shape != (4,) or not np.all(np.isfinite(np.r_[p, q])):
             raise InputError(
-                f"HumanBody.set_initial_state: expected p (3,) and q (4,) finite, got {p!r}, {q!r}"
+                f"HumanHand.set_initial_state: expected p (3,) and q (4,) finite, got {p!r}, {q!r}"
             )
         d = self.data
         d.qpos[self._qadr : self._qadr + 3] = p
@@ -366,7 +366,7 @@ class HumanBody:
             w = float(width_m)
             if not (math.isfinite(w) and 0.0 <= w <= self.params.max_aperture_m):
                 raise InputError(
-                    f"HumanBody.set_initial_state.width_m: expected 0..{self.params.max_aperture_m}"
+                    f"HumanHand.set_initial_state.width_m: expected 0..{self.params.max_aperture_m}"
                     f" m, got {width_m!r}"
                 )
             d.qpos[self._pad_q] = 0.5 * w
@@ -530,10 +530,10 @@ class HumanBody:
         return self._closing
 
 
-# -- compiled kernels (the numpy reference: HumanBody._apply_reference, .twist) --
+# -- compiled kernels (the numpy reference: HumanHand._apply_reference, .twist) --
 
 _OK, _BAD_QUAT, _NEW_STIFFNESS = 0, 1, 2
-_KB_PRM, _KB_K, _KB_SIZE = 2, 11, 17  # layout of HumanBody._kb (see _apply_kernel)
+_KB_PRM, _KB_K, _KB_SIZE = 2, 11, 17  # layout of HumanHand._kb (see _apply_kernel)
 _F64 = np.dtype(np.float64)
 _SHAPES = ((3,), (4,), (6,), (6,), (6,), (6,))  # p, q, twist, K, D, wrench_ff
 
@@ -571,7 +571,7 @@ def _apply_kernel(
     idx: np.ndarray,
     wrench: np.ndarray,
 ) -> int:
-    """:meth:`HumanBody._apply_reference`, operation for operation, on scalars.
+    """:meth:`HumanHand._apply_reference`, operation for operation, on scalars.
 
     MjData's arrays, then the command's (``dmp``: its damping, or with
     ``crit`` the critical damping of the stiffness in ``kb``), then ``kb``:
@@ -651,7 +651,7 @@ def _apply_kernel(
 
 @jit.njit
 def _twist_kernel(qvel: np.ndarray, xmat: np.ndarray, va: int, b: int) -> np.ndarray:
-    """:meth:`HumanBody.twist`'s reference on scalars: ``[v; R omega_local]``."""
+    """:meth:`HumanHand.twist`'s reference on scalars: ``[v; R omega_local]``."""
     out = np.empty(6)
     r = xmat[b]
     wl0, wl1, wl2 = qvel[va + 3], qvel[va + 4], qvel[va + 5]

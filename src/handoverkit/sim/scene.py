@@ -1,123 +1,209 @@
-"""Scene assembly: the MuJoCo model of one handover and its runtime accessors.
+"""Scene assembly: the MuJoCo model of one handover from a scene description.
 
-:func:`build_scene` puts together, with ``MjSpec``:
+A :class:`SceneSpec` lists any number of bodies (:class:`RobotBodySpec`: a
+torque-controlled Panda with its hand and wrist F/T sensor;
+:class:`HumanBodySpec`: a simulated person's compliant hand) plus the object,
+and names the body that holds the object at the start. :func:`build_scene`
+puts together, with ``MjSpec``:
 
-* a floor and a (visual) pedestal under the robot base;
-* the torque-controlled Panda with its hand and wrist F/T sensor
-  (:mod:`handoverkit.sim.panda`);
-* the simulated human's compliant hand (:mod:`handoverkit.human.hand`);
-* the object, a free body (:mod:`handoverkit.objects`), placed in the giver's
-  hand: its giver grasp point at the giver's grasp frame, pads on its surface.
+* a floor and a (visual) pedestal under each robot base;
+* every body (:mod:`handoverkit.sim.panda`, :mod:`handoverkit.sim.human_hand`);
+* the object, a free body (:mod:`handoverkit.sim.objects`), upright, placed
+  in the giver's hand: its giver grasp point at the giver's grasp frame
+  (moved out along the approach axis when the object is deeper than the
+  hand), the giver's pads on its surface.
 
 Nothing holds the object but contact friction. Initial conditions are set
 once, before the first step (arm joints by inverse kinematics, finger and pad
 openings); after that only forces and torques move anything.
 
-:class:`Scene` also carries the low-level control of both parties: the
-robot's Cartesian impedance law and gripper law (:mod:`handoverkit.control`)
-and the human's compliant-arm model, so the world loop stays a loop.
+Nothing here reads a scenario config: :mod:`handoverkit.scenario` maps its
+configs onto a :class:`SceneSpec`, so the simulator depends on no layer
+above it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from handoverkit.control.gripper import GripperController
+from handoverkit.control.gripper import GripperController, GripperParams
 from handoverkit.control.impedance import ImpedanceController, ImpedanceParams
+from handoverkit.errors import ConfigError
 from handoverkit.hands import HandParams
-from handoverkit.human.behaviour import HumanParams
+from handoverkit.human.hand import Q_WORLD_HUMAN_HAND, HumanHandParams
 from handoverkit.objects import ObjectSpec
-from handoverkit.party import Command
-from handoverkit.scenario import ScenarioConfig
-from handoverkit.sim.arm import Arm, ArmHandles
+from handoverkit.sim.arm import Arm
+from handoverkit.sim.bodies import HumanBody, RobotBody, body_root
 from handoverkit.sim.contacts import ContactMonitor, PartyGeoms, subtree_geoms
-from handoverkit.sim.human_hand import HumanBody, HumanHandles, add_human_hand
+from handoverkit.sim.human_hand import HumanHand, add_human_hand
 from handoverkit.sim.objects import ObjectHandles, add_object
 from handoverkit.sim.panda import add_panda, apply_physics_options
+from handoverkit.sim.sensors import SensorsConfig
 from handoverkit.spatial import rotate
+
+__all__ = ["HumanBodySpec", "RobotBodySpec", "Scene", "SceneSpec", "build_scene"]
+
+_Vec3 = tuple[float, float, float]
+_Quat = tuple[float, float, float, float]
+
+
+def _check_pose(where: str, p: object, q: object) -> None:
+    pa = np.asarray(p, dtype=float)
+    qa = np.asarray(q, dtype=float)
+    if pa.shape != (3,) or not np.all(np.isfinite(pa)):
+        raise ConfigError(f"{where}: expected a position of 3 finite numbers (m), got {p!r}")
+    if qa.shape != (4,) or not np.all(np.isfinite(qa)) or abs(np.linalg.norm(qa) - 1.0) > 1e-6:
+        raise ConfigError(f"{where}: expected a unit quaternion (w, x, y, z), got {q!r}")
+
+
+def _check_name(where: str, name: object) -> None:
+    if not isinstance(name, str) or not name or "/" in name:
+        raise ConfigError(f"{where}: expected a non-empty name without '/', got {name!r}")
+
+
+@dataclass(frozen=True)
+class RobotBodySpec:
+    """A torque-controlled Panda with a parallel hand and a wrist F/T sensor.
+
+    Attributes:
+        name: the body's name (a prefix of its MuJoCo names; no ``/``).
+        base_pos: base position, m; ``base_quat`` its orientation ``(w, x, y, z)``.
+        hand: the hand's description.
+        start_pos: TCP start position, m; ``start_quat`` its orientation.
+        impedance: the impedance law's gains; ``q_nullspace=None`` holds the
+            start configuration as the null-space posture.
+        gripper: the gripper law's parameters.
+    """
+
+    name: str
+    base_pos: _Vec3
+    base_quat: _Quat
+    hand: HandParams
+    start_pos: _Vec3
+    start_quat: _Quat
+    impedance: ImpedanceParams = field(default_factory=ImpedanceParams)
+    gripper: GripperParams = field(default_factory=GripperParams)
+
+    def __post_init__(self) -> None:
+        _check_name("RobotBodySpec.name", self.name)
+        _check_pose(f"RobotBodySpec({self.name}).base", self.base_pos, self.base_quat)
+        _check_pose(f"RobotBodySpec({self.name}).start", self.start_pos, self.start_quat)
+        if not isinstance(self.hand, HandParams):
+            raise ConfigError(f"RobotBodySpec.hand: expected HandParams, got {self.hand!r}")
+
+
+@dataclass(frozen=True)
+class HumanBodySpec:
+    """A simulated person's hand on its compliant arm.
+
+    Attributes:
+        name: the body's name (no ``/``).
+        hand: the hand's and arm's physical parameters.
+        start_pos: grasp-frame start position, m; ``start_quat`` its orientation.
+    """
+
+    name: str
+    hand: HumanHandParams
+    start_pos: _Vec3
+    start_quat: _Quat = Q_WORLD_HUMAN_HAND
+
+    def __post_init__(self) -> None:
+        _check_name("HumanBodySpec.name", self.name)
+        _check_pose(f"HumanBodySpec({self.name}).start", self.start_pos, self.start_quat)
+        if not isinstance(self.hand, HumanHandParams):
+            raise ConfigError(f"HumanBodySpec.hand: expected HumanHandParams, got {self.hand!r}")
+
+
+BodySpec = RobotBodySpec | HumanBodySpec
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """Everything :func:`build_scene` builds.
+
+    Attributes:
+        name: the model's name.
+        bodies: the bodies, each with a unique name.
+        object: the object handed over.
+        giver: the body that holds the object at the start.
+        sensors: the sensor models every body's sensors are drawn from.
+        camera_pos: position of the ``side`` camera (videos), m;
+            ``camera_xyaxes`` its x and y axes (MuJoCo convention).
+        torso: a visual box joining the robot bases ``(centre, half sizes)``,
+            m, or ``None`` (the dual-arm scene has one).
+    """
+
+    name: str
+    bodies: tuple[BodySpec, ...]
+    object: ObjectSpec
+    giver: str
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
+    camera_pos: _Vec3 = (0.55, -1.6, 1.35)
+    camera_xyaxes: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 0.45, 0.9)
+    torso: tuple[_Vec3, _Vec3] | None = None
+
+    def __post_init__(self) -> None:
+        names = [b.name for b in self.bodies]
+        if len(names) < 2:
+            raise ConfigError(f"SceneSpec.bodies: expected at least two bodies, got {names}")
+        if len(set(names)) != len(names):
+            raise ConfigError(f"SceneSpec.bodies: expected unique names, got {names}")
+        if self.giver not in names:
+            raise ConfigError(f"SceneSpec.giver: expected one of {names}, got {self.giver!r}")
+        for b in self.bodies:
+            if isinstance(b, RobotBodySpec) and self.object.grip_width_m >= (
+                b.hand.max_width_m - 0.005
+            ):
+                raise ConfigError(
+                    f"object {self.object.name!r}: its grip width {self.object.grip_width_m:.3f} m "
+                    f"does not fit the {b.hand.name!r} hand of {b.name!r} (opens to "
+                    f"{b.hand.max_width_m:.3f} m); choose hand = 'wsg50' or a smaller object"
+                )
+
+    def body(self, name: str) -> BodySpec:
+        """The body named ``name``."""
+        for b in self.bodies:
+            if b.name == name:
+                return b
+        raise ConfigError(
+            f"SceneSpec: no body {name!r}; bodies are {[b.name for b in self.bodies]}"
+        )
 
 
 @dataclass
 class Scene:
-    """A compiled handover scene with accessors for the world loop.
+    """A compiled handover scene: the model, its bodies and the object.
 
-    The ground-truth accessor (``object_pos``) is for the recorder, the
-    termination check and scoring; the world never hands it to a controller.
+    The ground-truth accessors (``object_pos``, ``object_pose``) are for the
+    recorder, the termination check, the partners' sensors and scoring; the
+    world never hands their values to a party directly.
     """
 
-    config: ScenarioConfig
+    spec: SceneSpec
     model: mujoco.MjModel
     data: mujoco.MjData
-    arm: Arm
-    robot_handles: ArmHandles
-    hand_params: HandParams
-    gripper: GripperController
-    impedance: ImpedanceController
-    human_body: HumanBody
-    human_handles: HumanHandles
-    human_params: HumanParams
+    bodies: dict[str, RobotBody | HumanBody]
     object_spec: ObjectSpec
     object_handles: ObjectHandles
     contacts: ContactMonitor
     object_body: int
     object_vadr: int
 
-    # -- robot --------------------------------------------------------------
-
-    def ft_true(self) -> np.ndarray:
-        """Noise-free F/T wrench (tool on arm, sensor frame), what the sensor model corrupts."""
-        return self.arm.ft_wrench_tool_on_arm()
-
-    def ft_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """F/T sensor frame position and orientation (from joint encoders)."""
-        return self.arm.ft_pose()
-
-    def robot_width(self) -> float:
-        """Robot hand opening, m (from the finger encoders)."""
-        return float(self.arm.width())
-
-    def apply_robot_command(self, cmd: Command) -> np.ndarray:
-        """Impedance law + gripper law -> actuator controls; returns the joint torques."""
-        arm = self.arm
-        s = arm.read_state()  # pose, twist, J, M, bias, q, dq, fingers: one buffer, one call
-        tau = self.impedance.torque(
-            s.J, s.twist_tcp, s.p_world_tcp, s.q_world_tcp, cmd, s.bias, s.M, s.q, s.dq
-        )
-        tau = arm.set_torque(tau)
-        grip = self.gripper.step(s.width, s.finger_q, s.finger_dq, cmd.grip_force_N)
-        arm.set_finger_forces(grip)
-        return tau
-
-    # -- human --------------------------------------------------------------
-
-    def human_pose_twist(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The human hand's grasp-frame position, orientation and twist (proprioception)."""
-        p, q = self.human_body.pose()
-        return p, q, self.human_body.twist()
-
-    def human_width(self) -> float:
-        """Opening of the human's pads, m."""
-        return self.human_body.width_m()
-
-    def apply_human_command(self, cmd: Command) -> None:
-        """The human's compliant arm and grip: forces on the hand, never a pose."""
-        self.human_body.apply(cmd)
-
-    # -- ground truth (recording and scoring only) -----------------------------
-
     def object_pos(self) -> np.ndarray:
         """Object CoM position, world, m."""
         return self.data.xipos[self.object_body].copy()
 
+    def object_pose(self) -> np.ndarray:
+        """Object frame pose ``[p; q]`` ``(7,)`` (not its CoM)."""
+        b = self.object_body
+        return np.concatenate((self.data.xpos[b], self.data.xquat[b]))
 
-def _hand_params(name: str) -> HandParams:
-    return HandParams.franka() if name == "franka" else HandParams.wsg50()
 
-
-def _add_environment(spec: mujoco.MjSpec, base_pos: np.ndarray) -> None:
+def _add_environment(spec: mujoco.MjSpec, scene: SceneSpec) -> None:
     spec.visual.headlight.ambient = [0.4, 0.4, 0.4]
     spec.visual.global_.offwidth = 1280  # offscreen buffer for --video
     spec.visual.global_.offheight = 720
@@ -129,114 +215,128 @@ def _add_environment(spec: mujoco.MjSpec, base_pos: np.ndarray) -> None:
         size=[3.0, 3.0, 0.05],
         rgba=[0.82, 0.82, 0.8, 1.0],
     )
-    h = max(float(base_pos[2]), 0.01)
-    world.add_geom(
-        name="pedestal",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        pos=[float(base_pos[0]), float(base_pos[1]), h / 2],
-        size=[0.12, 0.12, h / 2 - 0.001],
-        rgba=[0.3, 0.3, 0.33, 1.0],
-        contype=0,
-        conaffinity=0,
-    )
-    world.add_camera(name="side", pos=[0.55, -1.6, 1.35], xyaxes=[1, 0, 0, 0, 0.45, 0.9])
+    for b in scene.bodies:
+        if not isinstance(b, RobotBodySpec):
+            continue
+        x, y, z = (float(v) for v in b.base_pos)
+        h = max(z, 0.01)
+        world.add_geom(
+            name=f"{b.name}/pedestal",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[x, y, h / 2],
+            size=[0.12, 0.12, h / 2 - 0.001],
+            rgba=[0.3, 0.3, 0.33, 1.0],
+            contype=0,
+            conaffinity=0,
+        )
+    if scene.torso is not None:
+        centre, half = scene.torso
+        world.add_geom(
+            name="torso",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=list(centre),
+            size=list(half),
+            rgba=[0.3, 0.3, 0.33, 1.0],
+            contype=0,
+            conaffinity=0,
+        )
+    world.add_camera(name="side", pos=list(scene.camera_pos), xyaxes=list(scene.camera_xyaxes))
 
 
-def build_scene(config: ScenarioConfig, obj: ObjectSpec, human: HumanParams) -> Scene:
-    """Build and initialise the scene of ``config`` (see the module docstring).
+def _palm_clearance(b: BodySpec) -> float:
+    return b.hand.palm_clearance_m
+
+
+def build_scene(scene: SceneSpec) -> Scene:
+    """Build and initialise the scene ``scene`` (see the module docstring).
 
     Raises:
-        ConfigError: a start pose the arm cannot reach, or an object the hands
-            cannot hold (wider than the robot hand opens).
+        ConfigError: a start pose an arm cannot reach.
     """
-    from handoverkit.errors import ConfigError
-
-    rc = config.robot
-    base = np.asarray(rc.base_pos, dtype=float)
-    hand = _hand_params(rc.hand)
-    robot_gives = config.scenario == "r2h"
-    if obj.grip_width_m >= hand.max_width_m - 0.005:
-        raise ConfigError(
-            f"object {obj.name!r}: its grip width {obj.grip_width_m:.3f} m does not fit the "
-            f"{rc.hand!r} hand (opens to {hand.max_width_m:.3f} m); choose hand = 'wsg50' "
-            "or a smaller object"
-        )
-
+    obj = scene.object
     spec = mujoco.MjSpec()
-    spec.modelname = f"handover_{config.scenario}"
+    spec.modelname = scene.name
     apply_physics_options(spec)
-    _add_environment(spec, base)
-    robot_h = add_panda(spec, prefix="robot/", base_pos=tuple(base), hand=hand)
+    _add_environment(spec, scene)
 
-    p_robot = np.asarray(rc.start_pos, dtype=float)
-    q_robot = np.asarray(rc.start_quat, dtype=float)
-    p_human = np.asarray(human.p_world_start, dtype=float)
-    q_human = np.asarray(human.q_world_hand, dtype=float)
+    robot_handles = {}
+    human_handles = {}
+    for b in scene.bodies:
+        if isinstance(b, RobotBodySpec):
+            robot_handles[b.name] = add_panda(
+                spec, prefix=f"{b.name}/", base_pos=b.base_pos, base_quat=b.base_quat, hand=b.hand
+            )
     # The object is upright and its giver grasp point sits in the giver's grasp
     # frame, moved out along the approach axis if the object is deeper than the
     # hand (so the palm does not start inside it).
-    if robot_gives:
-        axis = rotate(q_robot, np.array([0.0, 0.0, 1.0]))
-        p_giver = p_robot + axis * obj.grasp_standoff_m(axis, hand.palm_clearance_m)
-    else:
-        axis = rotate(q_human, np.array([0.0, 0.0, 1.0]))
-        p_giver = p_human + axis * obj.grasp_standoff_m(axis, human.hand.palm_clearance_m)
-    p_obj = p_giver - np.asarray(obj.grasp_offset_giver, dtype=float)
+    giver = scene.body(scene.giver)
+    p_giver = np.asarray(giver.start_pos, dtype=float)
+    axis = rotate(np.asarray(giver.start_quat, dtype=float), np.array([0.0, 0.0, 1.0]))
+    p_grasp = p_giver + axis * obj.grasp_standoff_m(axis, _palm_clearance(giver))
+    p_obj = p_grasp - np.asarray(obj.grasp_offset_giver, dtype=float)
     obj_h = add_object(spec, obj, name="object", pos=tuple(p_obj))
-    human_h = add_human_hand(
-        spec, prefix="human/", pos=tuple(p_human), quat=tuple(q_human), params=human.hand
-    )
+    for b in scene.bodies:
+        if isinstance(b, HumanBodySpec):
+            human_handles[b.name] = add_human_hand(
+                spec, prefix=f"{b.name}/", pos=b.start_pos, quat=b.start_quat, params=b.hand
+            )
 
     model = spec.compile()
     data = mujoco.MjData(model)
-    arm = Arm(model, data, robot_h)
-    q0 = arm.ik(p_robot, q_robot)
-    open_w = hand.max_width_m
-    arm.set_q(q0, width_m=obj.grip_width_m if robot_gives else open_w)
-
-    body = HumanBody(model, data, human_h, human.hand)
-    if robot_gives:
-        body.set_initial_state(p_human, q_human, width_m=human.hand.max_aperture_m, closed=False)
-    else:
-        body.set_initial_state(p_human, q_human, width_m=obj.grip_width_m, closed=True)
+    dt = float(model.opt.timestep)
+    bodies: dict[str, RobotBody | HumanBody] = {}
+    for b in scene.bodies:
+        holds = b.name == scene.giver
+        if isinstance(b, RobotBodySpec):
+            rh = robot_handles[b.name]
+            arm = Arm(model, data, rh)
+            try:
+                q0 = arm.ik(np.asarray(b.start_pos, dtype=float), np.asarray(b.start_quat))
+            except ConfigError as exc:
+                raise ConfigError(f"robot {b.name!r}: {exc}") from None
+            arm.set_q(q0, width_m=obj.grip_width_m if holds else b.hand.max_width_m)
+            imp = b.impedance
+            if imp.q_nullspace is None:
+                imp = dataclasses.replace(imp, q_nullspace=tuple(float(v) for v in q0))
+            pads = tuple(
+                int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g))
+                for g in rh.pad_geom_names
+            )
+            bodies[b.name] = RobotBody(
+                b.name,
+                arm,
+                b.hand,
+                ImpedanceController(imp, dt_s=dt),
+                GripperController(b.hand, dt_s=dt, touch_force_N=b.gripper.touch_force_N),
+                body_root(model, rh.body_names[0]),
+                pads,
+            )
+        else:
+            hh = human_handles[b.name]
+            hand = HumanHand(model, data, hh, b.hand)
+            width = obj.grip_width_m if holds else b.hand.max_aperture_m
+            hand.set_initial_state(b.start_pos, b.start_quat, width_m=width, closed=holds)
+            bodies[b.name] = HumanBody(b.name, hand, b.hand, body_root(model, hh.body))
     mujoco.mj_forward(model, data)
 
     object_body = obj_h.body_id(model)
-    robot_root = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, robot_h.body_names[0]))
-    human_root = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, human_h.body))
-    pads_r = tuple(
-        int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g)) for g in robot_h.pad_geom_names
-    )
     monitor = ContactMonitor(
         model,
         object_body,
-        (
-            PartyGeoms("robot", subtree_geoms(model, robot_root), pads_r),
-            PartyGeoms("human", subtree_geoms(model, human_root), tuple(body.pad_geom_ids)),
+        tuple(
+            PartyGeoms(name, subtree_geoms(model, body.root_body), body.pad_geoms)
+            for name, body in bodies.items()
         ),
-    )
-    impedance = ImpedanceController(
-        ImpedanceParams(q_nullspace=tuple(float(v) for v in q0)), dt_s=float(model.opt.timestep)
     )
     jnt = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, obj_h.joint))
     return Scene(
-        config=config,
+        spec=scene,
         model=model,
         data=data,
-        arm=arm,
-        robot_handles=robot_h,
-        hand_params=hand,
-        gripper=GripperController(hand, dt_s=float(model.opt.timestep)),
-        impedance=impedance,
-        human_body=body,
-        human_handles=human_h,
-        human_params=human,
+        bodies=bodies,
         object_spec=obj,
         object_handles=obj_h,
         contacts=monitor,
         object_body=object_body,
         object_vadr=int(model.jnt_dofadr[jnt]),
     )
-
-
-__all__ = ["Scene", "build_scene"]

@@ -12,6 +12,10 @@ Default figures (cited per sensor in :data:`SENSOR_PRESETS`):
   (1-sigma, issue 3 and the ATI Gamma SI-65-5 resolution of 1/80 N, 1/2000 N m),
   about 1 ms of transport latency over EtherCAT/Net F/T.
 * finger forces (tactile pads): 500 Hz, 0.1 N noise, 2 ms latency.
+* a person's touch (the simulated human's fingertips): 500 Hz, 0.1 N, 60 ms:
+  grip-force responses to a load change start 60-80 ms after it (Johansson
+  and Westling 1984, *Exp. Brain Res.* 56; Cole and Abbs 1988, *J.
+  Neurophysiol.* 60), far behind a robot's tactile pads.
 * partner hand tracker (OptiTrack-like): 120 Hz, 0.5 mm noise, 10 ms latency.
 * a human's vision of the robot's hand and the object: 60 Hz, 2 mm, 100 ms
   (visual reaction latency of roughly 0.1 s).
@@ -90,6 +94,9 @@ SENSOR_PRESETS: dict[str, SensorParams] = {
     ),
     # Tactile finger pads (issue 3 §5: finger forces at 500 Hz).
     "finger": SensorParams(rate_hz=500.0, latency_s=0.002, noise_std=0.1),
+    # A person's fingertips: the grip responds 60-80 ms after a load change
+    # (Johansson and Westling 1984; Cole and Abbs 1988): 60 ms, the fast end.
+    "touch": SensorParams(rate_hz=500.0, latency_s=0.060, noise_std=0.1),
     # OptiTrack-like marker on the partner's wrist: ~120 Hz with latency.
     "tracker": SensorParams(rate_hz=120.0, latency_s=0.010, noise_std=0.0005),
     # A person's vision of the robot hand / object: ~100 ms visual latency.
@@ -202,3 +209,22 @@ class SampledSensor:
             self._latest = sample
             self._latest_stamp_s = stamp
         return self._latest, self._latest_stamp_s
+
+
+@dataclass(frozen=True)
+class SensorsConfig:
+    """Rates, latencies and noise of every simulated sensor of a scene.
+
+    Attributes:
+        ft: a robot's wrist force/torque sensor.
+        finger: a robot's finger pads (force per pad).
+        touch: a simulated person's fingertips (their sense of touch).
+        tracker: a robot's tracker of its partner's hand.
+        vision: a simulated person's sight of its partner's hand and the object.
+    """
+
+    ft: SensorParams = SENSOR_PRESETS["ft"]
+    finger: SensorParams = SENSOR_PRESETS["finger"]
+    touch: SensorParams = SENSOR_PRESETS["touch"]
+    tracker: SensorParams = SENSOR_PRESETS["tracker"]
+    vision: SensorParams = SENSOR_PRESETS["vision"]

@@ -1,17 +1,25 @@
-"""The world loop: 1 ms physics, sensors at their rates, one Party per side.
+"""The world loop: 1 ms physics, sensors at their rates, one Party per body.
 
-Each tick (DESIGN.md, "Layers"):
+``World(scene, parties)`` runs any pairing: a mapping from body name to the
+:class:`~handoverkit.party.Party` that drives it (a robot controller, a
+simulated human), one giver and one receiver. Each tick (DESIGN.md,
+"Layers"):
 
 1. contacts of the last step are classified (ground truth, for scoring and
-   for the simulated tactile pads);
-2. every sensor is offered the true value and delivers what is due after its
-   latency;
-3. each party gets the :class:`~handoverkit.party.Observation` built from
-   *delivered* samples only and returns a :class:`~handoverkit.party.Command`;
-4. the robot's command goes through the Cartesian impedance law and the
-   gripper law into joint torques and finger forces; the human's through its
-   compliant arm model into forces on its hand;
-5. every signal is recorded; physics advances one step.
+   for the simulated pads and fingertips);
+2. every body's sensors are offered the true values and deliver what is due
+   after their latency;
+3. each party whose period is due gets the
+   :class:`~handoverkit.party.Observation` its body built from *delivered*
+   samples only and returns a :class:`~handoverkit.party.Command` (a party
+   decides every tick unless it has a ``period_s``: the simulated person
+   decides at 200 Hz);
+4. every body applies its party's latest command: a robot through the
+   Cartesian impedance law and the gripper law into joint torques and finger
+   forces, a person through its compliant arm into forces on its hand;
+5. every signal is recorded, keyed by role (``/giver/...``,
+   ``/receiver/...``; ``meta["parties"]`` says which body and kind plays
+   each role); physics advances one step.
 
 The trial ends when the receiver has held the object alone for
 ``hold_after_s``, when the object touches anything but the hands (a drop;
@@ -22,6 +30,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,20 +38,56 @@ import mujoco
 import numpy as np
 
 from handoverkit import jit
+from handoverkit.errors import ConfigError
 from handoverkit.mechanics import GRAVITY
-from handoverkit.party import Command, Observation, Party, Role, TrackedPose
+from handoverkit.party import Command, Observation, Party, Role
+from handoverkit.sim.bodies import HumanBody, RobotBody
 from handoverkit.sim.scene import Scene
-from handoverkit.sim.sensors import SampledSensor
 from handoverkit.spatial import matrix_from_quat
 from handoverkit.trial import Trial
+
+__all__ = ["TrialTiming", "World", "WorldResult"]
 
 _DROP_LINGER_S = 0.3
 
 _RAW_OBJECT_QVEL = "/_raw/object/qvel"
 
-HUMAN_DECIMATION = 5
-"""The simulated person decides every 5 ticks (200 Hz, well above human
-sensorimotor bandwidth); its compliant arm acts on the hand at every tick."""
+
+@dataclass(frozen=True)
+class TrialTiming:
+    """When a trial's cues come and when it ends.
+
+    Attributes:
+        settle_s: physics settling before calibration (the "calibrate" cue), s.
+        calibration_s: static period for F/T calibration (seed 000 VI-2), s;
+            the "go" cue comes at ``settle_s + calibration_s``.
+        timeout_s: the trial ends unfinished after this long, s.
+        hold_after_s: how long the receiver must hold the object alone before
+            the trial ends as complete, s.
+    """
+
+    settle_s: float = 0.3
+    calibration_s: float = 0.5
+    timeout_s: float = 10.0
+    hold_after_s: float = 0.8
+
+    def __post_init__(self) -> None:
+        for name in ("settle_s", "calibration_s", "timeout_s", "hold_after_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (
+                isinstance(v, int | float) and math.isfinite(v) and v >= 0
+            ):
+                raise ConfigError(f"TrialTiming.{name}: expected a finite number >= 0, got {v!r}")
+        if self.timeout_s <= self.t_go_s:
+            raise ConfigError(
+                f"TrialTiming.timeout_s: expected more than settle_s + calibration_s "
+                f"({self.t_go_s} s), got {self.timeout_s}"
+            )
+
+    @property
+    def t_go_s(self) -> float:
+        """Time of the start signal: after settling and calibration."""
+        return self.settle_s + self.calibration_s
 
 
 @dataclass
@@ -57,101 +102,93 @@ class WorldResult:
     notes: list[str] = field(default_factory=list)
 
 
+class _Seat:
+    """One body and the party driving it, with its per-trial loop state."""
+
+    __slots__ = ("body", "cmd", "cues", "name", "obs", "party", "period", "role", "step_us")
+
+    def __init__(self, name: str, body: RobotBody | HumanBody, party: Party, period: int) -> None:
+        self.name = name
+        self.body = body
+        self.party = party
+        self.role: Role = party.role
+        self.period = period
+        self.cues: tuple[str, ...] = ()
+        self.obs: Observation | None = None
+        self.cmd: Command | None = None
+        self.step_us = math.nan
+
+
 class World:
-    """Runs one trial of a :class:`Scene` with a robot party and a human party.
+    """Runs one trial of a :class:`Scene` with one party per body.
 
     Args:
-        scene: the built MuJoCo scene (robot, human hand, object).
-        robot: the robot controller (a Party).
-        human: the simulated human (a Party).
-        rng: the trial's generator (sensor noise and biases are drawn from it).
+        scene: the built MuJoCo scene (its bodies and the object).
+        parties: body name -> the :class:`~handoverkit.party.Party` driving it;
+            one party's ``role`` is ``GIVER``, the other's ``RECEIVER``, and
+            the giver's body is the one the scene starts with the object in hand.
+        rng: the trial's generator (sensor noise and biases are drawn from it,
+            body by body in the scene's order).
+        timing: the trial's cues and limits.
         meta: metadata copied into the trial (seed, names...).
+
+    Raises:
+        ConfigError: parties that do not match the scene's bodies, or roles
+            that are not one giver and one receiver holding as the scene says.
     """
 
     def __init__(
         self,
         scene: Scene,
-        robot: Party,
-        human: Party,
+        parties: Mapping[str, Party],
         rng: np.random.Generator,
+        timing: TrialTiming | None = None,
         meta: dict[str, Any] | None = None,
     ) -> None:
         self.scene = scene
-        self.robot = robot
-        self.human = human
         self.rng = rng
+        self.timing = timing or TrialTiming()
         self.meta = dict(meta or {})
-        cfg = scene.config
-        s = cfg.sensors
-        self.ft = SampledSensor(s.ft, 6, rng)
-        self.robot_fingers = SampledSensor(s.finger, 4, rng)
-        self.human_fingers = SampledSensor(s.finger, 4, rng)
-        pose_mask = np.array([1, 1, 1, 0, 0, 0, 0], dtype=bool)  # noise on position only
-        self.tracker = SampledSensor(s.tracker, 7, rng, noise_mask=pose_mask)
-        self.vision_robot = SampledSensor(s.vision, 7, rng, noise_mask=pose_mask)
-        self.vision_object = SampledSensor(s.vision, 7, rng, noise_mask=pose_mask)
-        self._poses: dict[str, TrackedPose] = {}
-        self.roles = {
-            "robot": Role.GIVER if cfg.scenario == "r2h" else Role.RECEIVER,
-            "human": Role.RECEIVER if cfg.scenario == "r2h" else Role.GIVER,
+        if set(parties) != set(scene.bodies):
+            raise ConfigError(
+                f"World.parties: expected one party for each body {sorted(scene.bodies)}, "
+                f"got {sorted(parties)}"
+            )
+        dt = float(scene.model.opt.timestep)
+        self.seats: dict[str, _Seat] = {}
+        for name, body in scene.bodies.items():  # the scene's order: sensors draw in it
+            party = parties[name]
+            if not isinstance(getattr(party, "role", None), Role):
+                raise ConfigError(f"World.parties[{name!r}]: expected a Party with a role")
+            period_s = float(getattr(party, "period_s", dt) or dt)
+            period = max(1, round(period_s / dt))
+            body.make_sensors(scene.spec.sensors, rng)
+            self.seats[name] = _Seat(name, body, party, period)
+        roles = [s.role for s in self.seats.values()]
+        if sorted(r.value for r in roles) != ["giver", "receiver"]:
+            raise ConfigError(
+                "World.parties: expected one giver and one receiver, got "
+                f"{ {n: s.role.value for n, s in self.seats.items()} }"
+            )
+        self.giver = next(s for s in self.seats.values() if s.role is Role.GIVER)
+        self.receiver = next(s for s in self.seats.values() if s.role is Role.RECEIVER)
+        if self.giver.name != scene.spec.giver:
+            raise ConfigError(
+                f"World.parties: the giver party drives {self.giver.name!r}, but the scene "
+                f"starts with the object in {scene.spec.giver!r}'s hand"
+            )
+        self._partner = {self.giver.name: self.receiver, self.receiver.name: self.giver}
+
+    def parties_meta(self) -> dict[str, dict[str, str]]:
+        """``meta["parties"]``: role -> the body, its kind and the party's name."""
+        return {
+            s.role.value: {
+                "body": s.name,
+                "kind": s.body.kind,
+                "name": str(getattr(s.party, "name", type(s.party).__name__)),
+            }
+            for s in (self.giver, self.receiver)
         }
-
-    # -- observations -----------------------------------------------------
-
-    def _pose(self, key: str, sample: np.ndarray | None, stamp: float) -> TrackedPose | None:
-        """The delivered pose sample of sensor ``key`` as a TrackedPose (built once per sample)."""
-        if sample is None:
-            return None
-        cached = self._poses.get(key)
-        if cached is not None and cached.stamp_s == stamp:
-            return cached
-        q = sample[3:7]
-        n = float(np.sqrt(q @ q))
-        q = q / n if math.isfinite(n) and n > 0 else q.copy()
-        pose = TrackedPose(stamp_s=float(stamp), p_world=sample[:3].copy(), q_world=q)
-        self._poses[key] = pose
-        return pose
-
-    def _robot_obs(self, t: float, cues: tuple[str, ...]) -> Observation:
-        sc = self.scene
-        s = sc.arm.read_state()  # overwritten next tick: the observation gets copies
-        p_ft, q_ft = sc.ft_pose()
-        w, _ = self.ft.read(t)
-        fingers, _ = self.robot_fingers.read(t)
-        tracked, stamp = self.tracker.read(t)
-        return Observation(
-            t_s=t,
-            p_world_ee=s.p_world_tcp.copy(),
-            q_world_ee=s.q_world_tcp.copy(),
-            twist_world_ee=s.twist_tcp.copy(),
-            wrench_ft=None if w is None else w.copy(),
-            q_world_ft=q_ft,
-            p_world_ft=p_ft,
-            gripper_width_m=s.width,
-            finger_normal_N=None if fingers is None else fingers[:2].copy(),
-            finger_tangential_N=None if fingers is None else fingers[2:].copy(),
-            partner=self._pose("tracker", tracked, stamp),
-            cues=cues,
-        )
-
-    def _human_obs(self, t: float, cues: tuple[str, ...]) -> Observation:
-        sc = self.scene
-        p, q, twist = sc.human_pose_twist()
-        fingers, _ = self.human_fingers.read(t)
-        seen_robot, st_r = self.vision_robot.read(t)
-        seen_obj, st_o = self.vision_object.read(t)
-        return Observation(
-            t_s=t,
-            p_world_ee=p,
-            q_world_ee=q,
-            twist_world_ee=twist,
-            gripper_width_m=sc.human_width(),
-            finger_normal_N=None if fingers is None else fingers[:2].copy(),
-            finger_tangential_N=None if fingers is None else fingers[2:].copy(),
-            partner=self._pose("vision_robot", seen_robot, st_r),
-            object=self._pose("vision_object", seen_obj, st_o),
-            cues=cues,
-        )
 
     # -- the loop ---------------------------------------------------------
 
@@ -160,47 +197,40 @@ class World:
         from handoverkit.sim.recorder import TickRecorder
 
         sc = self.scene
-        cfg = sc.config
+        timing = self.timing
         m, d = sc.model, sc.data
         dt = float(m.opt.timestep)
-        n_max = int(np.ceil(cfg.timeout_s / dt)) + 2
+        n_max = int(np.ceil(timing.timeout_s / dt)) + 2
         rec = TickRecorder(n_max)
-        roles = self.roles
-        rname = roles["robot"].value
-        hname = roles["human"].value
-        giver = "robot" if roles["robot"] is Role.GIVER else "human"
-        receiver = "human" if giver == "robot" else "robot"
-        self._declare(rec, rname, hname)
-        t_cal = cfg.settle_s
-        t_go = cfg.t_go_s
-        for sensor in (
-            self.ft,
-            self.robot_fingers,
-            self.human_fingers,
-            self.tracker,
-            self.vision_robot,
-            self.vision_object,
-        ):
-            sensor.reset(float(d.time))
+        seats = (self.giver, self.receiver)
+        self._declare(rec)
+        t_cal = timing.settle_s
+        t_go = timing.t_go_s
+        t0_s = float(d.time)
+        for seat in seats:
+            for sensor in seat.body.sensors():
+                sensor.reset(t0_s)
 
         jit.warm_up(progress)  # compile or load the kernels before their first use
         mujoco.mj_forward(m, d)
         contacts = sc.contacts.update(d)
-        self._push_sensors(float(d.time), contacts)
-        self.robot.reset(self._robot_obs(float(d.time), ()))
-        self.human.reset(self._human_obs(float(d.time), ()))
+        self._push_sensors(t0_s, contacts)
+        for seat in seats:
+            seat.obs = seat.body.observe(t0_s, ())
+            seat.party.reset(seat.obs)
+            seat.cmd = Command(
+                p_world_target=seat.obs.p_world_ee, q_world_target=seat.obs.q_world_ee
+            )
+            seat.cues = ()
 
+        giver, receiver = self.giver.name, self.receiver.name
         end_reason = "timeout"
         t_end_pending: float | None = None
         alone_since: float | None = None
         giver_touch_last = 0.0
-        bar = _progress(progress, cfg.timeout_s)
+        bar = _progress(progress, timing.timeout_s)
         wall0 = time.perf_counter()
         last_bar = 0.0
-        step_us = 0.0
-        human_cues: tuple[str, ...] = ()
-        obs_h = self._human_obs(float(d.time), ())  # replaced at tick 0
-        cmd_h = Command(p_world_target=obs_h.p_world_ee, q_world_target=obs_h.q_world_ee)
         frames: list[tuple[float, np.ndarray]] = []
         next_frame = 0.0
         for tick in range(n_max - 1):
@@ -219,36 +249,36 @@ class World:
             elif abs(t - t_go) < 0.5 * dt:
                 cues = ("go",)
                 rec.add_text("/world/cue", t, "go", only_changes=False)
-
-            obs_r = self._robot_obs(t, cues)
-            t0 = time.perf_counter_ns()
-            cmd_r = self.robot.step(obs_r)
-            step_us = (time.perf_counter_ns() - t0) * 1e-3
-            human_cues = human_cues + cues
-            if tick % HUMAN_DECIMATION == 0:
-                obs_h = self._human_obs(t, human_cues)
-                cmd_h = self.human.step(obs_h)
-                human_cues = ()
-
-            tau = sc.apply_robot_command(cmd_r)
-            sc.apply_human_command(cmd_h)
-            self._record(rec, t, contacts, obs_r, cmd_r, obs_h, cmd_h, tau, step_us)
+            for seat in seats:
+                if cues:
+                    seat.cues = seat.cues + cues
+                if tick % seat.period == 0:
+                    obs = seat.body.observe(t, seat.cues)
+                    c0 = time.perf_counter_ns()
+                    seat.cmd = seat.party.step(obs)
+                    seat.step_us = (time.perf_counter_ns() - c0) * 1e-3
+                    seat.obs = obs
+                    seat.cues = ()
+                else:
+                    seat.step_us = math.nan
+            for seat in seats:
+                seat.body.apply(seat.cmd)  # type: ignore[arg-type]
+            self._record(rec, t, contacts)
 
             mujoco.mj_step2(m, d)
             t = float(d.time)
             contacts = sc.contacts.update(d)
 
-            # -- termination (the simulator's judgement, never a controller's)
-            if contacts.touching[giver]:
+            # -- termination (the simulator's judgement, never a party's)
+            touching = contacts.touching
+            if touching[giver]:
                 giver_touch_last = t
             holds_alone = (
-                contacts.touching[receiver]
-                and not contacts.touching[giver]
-                and not contacts.object_on_environment
+                touching[receiver] and not touching[giver] and not contacts.object_on_environment
             )
             if holds_alone:
                 alone_since = t if alone_since is None else alone_since
-                if t - alone_since >= cfg.hold_after_s and t_end_pending is None:
+                if t - alone_since >= timing.hold_after_s and t_end_pending is None:
                     end_reason = "complete"
                     break
             else:
@@ -260,7 +290,7 @@ class World:
                 t_end_pending = t + _DROP_LINGER_S
             if t_end_pending is not None and t >= t_end_pending:
                 break
-            if t >= cfg.timeout_s:
+            if t >= timing.timeout_s:
                 end_reason = "timeout" if t_end_pending is None else end_reason
                 break
             if bar is not None and t - last_bar >= 0.1:
@@ -271,12 +301,13 @@ class World:
             bar.close()
         sim_time = float(d.time)
         meta = dict(self.meta)
+        parties = self.parties_meta()
+        robots = [role for role, p in parties.items() if p["kind"] == "robot"]
         meta.update(
-            robot_role=rname,
-            human_role=hname,
+            parties=parties,
             t_go_s=t_go,
             t_calibrate_s=t_cal,
-            timeout_s=cfg.timeout_s,
+            timeout_s=timing.timeout_s,
             end_reason=end_reason,
             wall_time_s=wall,
             sim_time_s=sim_time,
@@ -285,6 +316,8 @@ class World:
             giver_last_contact_s=giver_touch_last,
             object_mass_kg=sc.object_spec.mass_kg,
         )
+        if len(robots) == 1:
+            meta["robot_role"] = robots[0]  # the one robot of r2h / h2r
         trial = rec.to_trial(meta)
         self._derive_truth(trial)
         return WorldResult(
@@ -296,25 +329,9 @@ class World:
         )
 
     def _push_sensors(self, t: float, contacts: Any) -> None:
-        sc = self.scene
-        self.ft.push(t, sc.ft_true())
-        if self.robot_fingers.due(t):
-            rn, rt = contacts.pad_normal_N["robot"], contacts.pad_tangential_N["robot"]
-            self.robot_fingers.push(t, np.concatenate((rn, rt)))
-        if self.human_fingers.due(t):
-            hn, ht = contacts.pad_normal_N["human"], contacts.pad_tangential_N["human"]
-            self.human_fingers.push(t, np.concatenate((hn, ht)))
-        if self.tracker.due(t):
-            p_h, q_h = sc.human_body.pose()
-            self.tracker.push(t, np.concatenate((p_h, q_h)))
-        if self.vision_robot.due(t):
-            p_r, q_r = sc.arm.tcp_pose()
-            self.vision_robot.push(t, np.concatenate((p_r, q_r)))
-        if self.vision_object.due(t):
-            # What a person sees is the object (its frame), not its centre of mass.
-            d = sc.data
-            b = sc.object_body
-            self.vision_object.push(t, np.concatenate((d.xpos[b], d.xquat[b])))
+        object_pose = self.scene.object_pose
+        for seat in (self.giver, self.receiver):
+            seat.body.push_sensors(t, contacts, self._partner[seat.name].body, object_pose)
 
     def _derive_truth(self, trial: Trial) -> None:
         """Ground-truth topics computed for all ticks at once from the raw state.
@@ -348,63 +365,41 @@ class World:
         in_hand = np.einsum("nji,nj->ni", R_hand, pose[:, :3] - hand[:, :3])
         trial.set_series("/truth/giver/object_in_hand", t, in_hand)
 
-    def _declare(self, rec: Any, rname: str, hname: str) -> None:
+    def _declare(self, rec: Any) -> None:
         """Reserve the columns of every topic written at every tick.
 
         The order here is the order in which :meth:`_record` writes one
         tick's values; a mismatch raises at the first tick.
         """
-        n_j = self.scene.arm.n_joints
-        widths = [
-            ("/truth/object/pose", 7),
-            (_RAW_OBJECT_QVEL, 6),
-            (f"/truth/{rname}/wrench", 6),
-            (f"/truth/{rname}/contact", 1),
-            (f"/truth/{hname}/wrench", 6),
-            (f"/truth/{hname}/contact", 1),
-            ("/truth/ground/contact", 1),
-            ("/truth/collision", 1),
+        g, r = self.giver, self.receiver
+        widths: list[tuple[str, int, bool]] = [
+            ("/truth/object/pose", 7, False),
+            (_RAW_OBJECT_QVEL, 6, False),
+            ("/truth/giver/wrench", 6, False),
+            ("/truth/giver/contact", 1, False),
+            ("/truth/receiver/wrench", 6, False),
+            ("/truth/receiver/contact", 1, False),
+            ("/truth/ground/contact", 1, False),
+            ("/truth/collision", 1, False),
         ]
-        for role in (rname, hname):
-            widths += [
-                (f"/{role}/ee/pose", 7),
-                (f"/{role}/ee/twist", 6),
-                (f"/{role}/grip/force_cmd", 1),
-                (f"/{role}/grip/force", 1),
-                (f"/{role}/grip/width", 1),
-                (f"/{role}/cmd/pose", 7),
-                (f"/{role}/cmd/twist", 6),
-            ]
-        widths += [
-            (f"/{rname}/joint/position", n_j),
-            (f"/{rname}/joint/effort", n_j),
-            (f"/{rname}/step_us", 1),
-        ]
-        for topic, k in widths:
-            rec.declare(topic, k)
-        rec.declare(f"/{rname}/ft/wrench", 6, sparse=True)  # from the first delivered sample
-        self._ft_absent = [0.0] + [math.nan] * 6
-        self._signal_prefix = {"robot": f"/{rname}/signal/", "human": f"/{hname}/signal/"}
-        self._phase_topic = {"robot": f"/{rname}/phase", "human": f"/{hname}/phase"}
-        self._phase_last: dict[str, str | None] = {"robot": None, "human": None}
+        for seat in (g, r):
+            role = seat.role.value
+            widths += [(f"/{role}/{topic}", k, False) for topic, k in seat.body.columns()]
+            widths += [(f"/{role}/{topic}", k, True) for topic, k in seat.body.sparse_columns()]
+        for topic, k, sparse in widths:
+            rec.declare(topic, k, sparse=sparse)
+        self._signal_prefix = {s.name: f"/{s.role.value}/signal/" for s in (g, r)}
+        self._phase_topic = {s.name: f"/{s.role.value}/phase" for s in (g, r)}
+        self._phase_last: dict[str, str | None] = {g.name: None, r.name: None}
+        self._last_cmd: dict[str, Command | None] = {g.name: None, r.name: None}
 
-    def _record(
-        self,
-        rec: Any,
-        t: float,
-        contacts: Any,
-        obs_r: Observation,
-        cmd_r: Command,
-        obs_h: Observation,
-        cmd_h: Command,
-        tau: np.ndarray,
-        step_us: float,
-    ) -> None:
+    def _record(self, rec: Any, t: float, contacts: Any) -> None:
         """Write one tick: a flat list in :meth:`_declare`'s order, one row assignment."""
         sc = self.scene
         d = sc.data
         b = sc.object_body
         va = sc.object_vadr
+        g, r = self.giver, self.receiver
         # Ground truth (for scoring only). Raw state only; twist, acceleration
         # and the object in the giver's hand are derived for all ticks at once
         # when the trial ends (_derive_truth).
@@ -413,39 +408,25 @@ class World:
         v += d.qvel[va : va + 6].tolist()
         wrench = contacts.wrench_on_object
         touching = contacts.touching
-        v += wrench["robot"].tolist()
-        v.append(1.0 if touching["robot"] else 0.0)
-        v += wrench["human"].tolist()
-        v.append(1.0 if touching["human"] else 0.0)
+        v += wrench[g.name].tolist()
+        v.append(1.0 if touching[g.name] else 0.0)
+        v += wrench[r.name].tolist()
+        v.append(1.0 if touching[r.name] else 0.0)
         v.append(1.0 if contacts.object_on_environment else 0.0)
         v.append(1.0 if contacts.parties_collide else 0.0)
         # What each party sensed and commanded.
-        for party, obs, cmd in (("robot", obs_r, cmd_r), ("human", obs_h, cmd_h)):
-            v += obs.p_world_ee.tolist()
-            v += obs.q_world_ee.tolist()
-            v += obs.twist_world_ee.tolist()
-            v.append(cmd.grip_force_N)
-            fn = obs.finger_normal_N
-            v.append(math.nan if fn is None else 0.5 * float(fn[0] + fn[1]))
-            v.append(obs.gripper_width_m)
-            v += cmd.p_world_target.tolist()
-            v += cmd.q_world_target.tolist()
-            v += cmd.twist_target.tolist()
-            phase = cmd.phase or "-"
-            if phase != self._phase_last[party]:
-                self._phase_last[party] = phase
-                rec.add_text(self._phase_topic[party], t, phase)
-            if cmd.signals:
-                rec.add_scalars(self._signal_prefix[party], t, cmd.signals)
-        v += sc.arm.q().tolist()
-        v += tau.tolist()
-        v.append(step_us)
-        w = obs_r.wrench_ft
-        if w is None:
-            v += self._ft_absent
-        else:
-            v.append(1.0)  # the sparse topic's presence column
-            v += w.tolist()
+        for seat in (g, r):
+            obs, cmd = seat.obs, seat.cmd
+            assert obs is not None and cmd is not None
+            seat.body.values(obs, cmd, seat.step_us, v)
+            if cmd is not self._last_cmd[seat.name]:  # a new decision this tick
+                self._last_cmd[seat.name] = cmd
+                phase = cmd.phase or "-"
+                if phase != self._phase_last[seat.name]:
+                    self._phase_last[seat.name] = phase
+                    rec.add_text(self._phase_topic[seat.name], t, phase)
+                if cmd.signals:
+                    rec.add_scalars(self._signal_prefix[seat.name], t, cmd.signals)
         row = rec.begin_tick(t)
         if len(v) != row.shape[0]:
             raise RuntimeError(f"World._record: wrote {len(v)} values, declared {row.shape[0]}")

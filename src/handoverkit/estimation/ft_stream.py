@@ -3,7 +3,7 @@
 No physics engine: the giver's hand holds an object still while its load
 share ``alpha`` falls from 1 to 0, and the stream is what the giver's wrist
 sensor would read. It drives the load-share estimator's tests and the
-``handoverkit run synthetic`` demonstration (:func:`run_synthetic_demo`).
+demonstration ``examples/synthetic_ft.py``.
 
 The story, on a uniform 1 kHz grid:
 
@@ -31,28 +31,21 @@ noise; NaN faults can be injected. All random draws come from
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from handoverkit.errors import ConfigError, InputError, PhysicsError
-from handoverkit.estimation.load_share import LoadShareEstimator, LoadShareParams
+from handoverkit.estimation.load_share import LoadShareParams
 from handoverkit.mechanics import GRAVITY
 from handoverkit.motion.minimum_jerk import minimum_jerk
 from handoverkit.spatial import check_unit_quat, matrix_from_quat
-
-if TYPE_CHECKING:  # pragma: no cover
-    from handoverkit.runner import RunResult
-    from handoverkit.scenario import ScenarioConfig
 
 __all__ = [
     "SyntheticStream",
     "SyntheticStreamParams",
     "ft_reading_from_hand_wrench",
-    "run_synthetic_demo",
     "synthetic_handover_stream",
 ]
 
@@ -278,98 +271,3 @@ def synthetic_handover_stream(params: SyntheticStreamParams | None = None) -> Sy
     wrench[bad] = np.nan
     q = np.broadcast_to(np.asarray(p.q_world_ft), (n, 4)).copy()
     return SyntheticStream(p, t, wrench, q, alpha, u_int, u_hand)
-
-
-def run_synthetic_demo(config: ScenarioConfig, out_dir: Path | None = None) -> RunResult:
-    """``handoverkit run synthetic``: the load-share estimator on a synthetic stream.
-
-    No physics is simulated. The stream (seed from ``config.seed``, the F/T
-    noise of ``config.sensors.ft`` when it has three force and three torque
-    sigmas) is calibrated on its first 0.5 s (``config.calibration_s``) and
-    then fed sample by sample to a :class:`LoadShareEstimator`, as a 1 kHz
-    controller would. The metrics compare the estimate with the truth,
-    including the passing-phase duration of seed 000 VI-4 (``eps_alpha`` =
-    0.05) from both.
-
-    Args:
-        config: the scenario configuration (``scenario == "synthetic"``).
-        out_dir: where to write ``load_share.png`` (estimate against truth);
-            the runner writes ``metrics.json``.
-
-    Returns:
-        A :class:`~handoverkit.runner.RunResult` with the trial's signals and metrics.
-    """
-    from handoverkit.metrics import EPS_ALPHA, passing_interval
-    from handoverkit.runner import RunResult
-    from handoverkit.trial import Trial
-
-    noise = np.asarray(config.sensors.ft.noise_std, dtype=float).reshape(-1)
-    kwargs: dict[str, Any] = {"seed": config.seed}
-    if noise.shape == (6,):
-        kwargs["noise_force_N"] = float(noise[:3].mean())
-        kwargs["noise_torque_Nm"] = float(noise[3:].mean())
-    cal_s = min(max(config.calibration_s, 0.05), 0.9)
-    sp = SyntheticStreamParams(**kwargs)
-    stream = synthetic_handover_stream(sp)
-    est = LoadShareEstimator(sp.load_share_params())
-    n_cal = int(np.count_nonzero(stream.t_s < cal_s))
-    est.calibrate(stream.wrench_ft[:n_cal], stream.q_world_ft[0], t_end_s=stream.t_s[n_cal - 1])
-    n = len(stream)
-    alpha_hat = np.full(n, np.nan)
-    f_int_hat = np.full(n, np.nan)
-    step_us = np.zeros(n)
-    clock = time.perf_counter
-    for k in range(n_cal, n):
-        t0 = clock()
-        e = est.update(stream.t_s[k], stream.wrench_ft[k], stream.q_world_ft[k])
-        step_us[k] = (clock() - t0) * 1e6
-        alpha_hat[k] = e.alpha
-        f_int_hat[k] = float(np.linalg.norm(e.u_int[:3]))
-    sl = slice(n_cal, n)
-    t = stream.t_s[sl]
-    err = alpha_hat[sl] - stream.alpha_true[sl]
-    true_iv = passing_interval(t, stream.alpha_true[sl], EPS_ALPHA)
-    hat_iv = passing_interval(t, alpha_hat[sl], EPS_ALPHA)
-    bias_ft = est.bias_ft
-    assert bias_ft is not None  # set by est.calibrate above
-    trial = Trial(meta={"seed": config.seed, "scenario": "synthetic", "robot_role": "giver"})
-    trial.meta["object_mass_kg"] = sp.object_mass_kg
-    trial.set_series("/giver/ft/wrench", stream.t_s, stream.wrench_ft)
-    trial.set_series("/giver/signal/alpha_hat", t, alpha_hat[sl])
-    trial.set_series("/giver/signal/f_int_hat", t, f_int_hat[sl])
-    trial.set_series("/truth/giver/alpha", stream.t_s, stream.alpha_true)
-    trial.set_series("/truth/giver/u_int", stream.t_s, stream.u_int_true)
-    metrics: dict[str, Any] = {
-        "scenario": "synthetic",
-        "seed": config.seed,
-        "note": "synthetic F/T stream, no physics simulated",
-        "transfer_duration_s": sp.transfer_duration_s,
-        "passing_time_s": None if true_iv is None else true_iv[1] - true_iv[0],
-        "passing_time_sensed_s": None if hat_iv is None else hat_iv[1] - hat_iv[0],
-        "alpha_error_rms": float(np.sqrt(np.mean(err**2))),
-        "alpha_error_max": float(np.max(np.abs(err))),
-        "internal_force_max_sensed_N": float(np.max(f_int_hat[sl])),
-        "internal_force_max_N": float(np.max(np.abs(stream.u_int_true[:, 0]))),
-        "bias_error_N": float(np.max(np.abs(bias_ft[:3] - np.asarray(sp.bias_ft[:3])))),
-        "rejected_samples": est.n_rejected,
-        "estimator_update_us_median": float(np.median(step_us[sl])),
-    }
-    notes = [
-        "synthetic demonstration: the load-share estimator on a generated F/T stream "
-        "(a minimum-jerk alpha ramp from 1 to 0 with noise and bias); no physics is simulated"
-    ]
-    result = RunResult(config=config, trial=trial, metrics=metrics, notes=notes)
-    if out_dir is not None:
-        from handoverkit.plots import plot_load_share_estimate
-
-        result.files["load_share"] = plot_load_share_estimate(
-            t,
-            stream.alpha_true[sl],
-            alpha_hat[sl],
-            np.linalg.norm(stream.u_int_true[sl, :3], axis=1),
-            f_int_hat[sl],
-            Path(out_dir) / "load_share.png",
-            title=f"synthetic F/T stream (no physics), seed {config.seed}",
-        )
-        result.notes.append(f"wrote load_share: {result.files['load_share']}")
-    return result

@@ -1,0 +1,327 @@
+"""The bodies of a scene: a robot (arm, hand, wrist F/T, its low-level laws) or a person's hand.
+
+A body is what a :class:`~handoverkit.party.Party` drives. Each body
+
+* declares its sensors (:attr:`sensors`, made by :meth:`make_sensors` from the
+  trial's generator) with their rates, latencies and noise;
+* is offered the true values every tick (:meth:`push_sensors`: its own
+  wrench and pads, its partner's hand, the object) and builds its party's
+  :class:`~handoverkit.party.Observation` from *delivered* samples only
+  (:meth:`observe`);
+* turns its party's :class:`~handoverkit.party.Command` into actuation
+  (:meth:`apply`): a robot through the Cartesian impedance law and the
+  gripper law into joint torques and finger forces; a person through its
+  compliant arm into forces on its hand;
+* names the columns it records each tick (:meth:`columns`, relative to its
+  role's prefix) and writes them (:meth:`values`).
+
+What each kind senses:
+
+============  =====================================  ==========================
+body          sensor                                 preset (``SensorsConfig``)
+============  =====================================  ==========================
+robot         wrist F/T (sensor frame, raw)          ``ft``: 1 kHz, 1 ms
+robot         finger pads: normal, tangential force  ``finger``: 500 Hz, 2 ms
+robot         tracker of the partner's hand          ``tracker``: 120 Hz, 10 ms
+person        fingertips: normal, tangential force   ``touch``: 500 Hz, 60 ms
+person        sight of the partner's hand            ``vision``: 60 Hz, 100 ms
+person        sight of the object                    ``vision``: 60 Hz, 100 ms
+============  =====================================  ==========================
+
+Proprioception (a robot's joint encoders and kinematics, a person's sense of
+its own hand) is exact and immediate. Pads register every contact, not only
+the object's (:class:`~handoverkit.sim.contacts.ContactMonitor`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Protocol
+
+import mujoco
+import numpy as np
+
+from handoverkit.control.gripper import GripperController
+from handoverkit.control.impedance import ImpedanceController
+from handoverkit.hands import HandParams
+from handoverkit.human.hand import HumanHandParams
+from handoverkit.party import Command, Observation, TrackedPose
+from handoverkit.sim.arm import Arm
+from handoverkit.sim.human_hand import HumanHand
+from handoverkit.sim.sensors import SampledSensor, SensorsConfig
+
+__all__ = ["Body", "HumanBody", "RobotBody"]
+
+_POSE_NOISE_MASK = np.array([1, 1, 1, 0, 0, 0, 0], dtype=bool)
+"""Pose sensors add noise to the position only (the quaternion stays unit)."""
+
+_COMMON_COLUMNS: tuple[tuple[str, int], ...] = (
+    ("ee/pose", 7),
+    ("ee/twist", 6),
+    ("grip/force_cmd", 1),
+    ("grip/force", 1),
+    ("grip/width", 1),
+    ("cmd/pose", 7),
+    ("cmd/twist", 6),
+    ("step_us", 1),
+)
+
+
+class Body(Protocol):
+    """What the world needs of a body (see the module docstring)."""
+
+    name: str
+    kind: str  # "robot" or "human"
+    root_body: int  # MuJoCo id of the body's root (its geoms are that subtree's)
+    pad_geoms: tuple[int, ...]  # finger pad geom ids, in the order of the readings
+
+    def make_sensors(self, config: SensorsConfig, rng: np.random.Generator) -> None: ...
+    def sensors(self) -> tuple[SampledSensor, ...]: ...
+    def hand_pose(self) -> np.ndarray: ...
+    def push_sensors(self, t: float, contacts: Any, partner: Body, object_pose: Any) -> None: ...
+    def observe(self, t: float, cues: tuple[str, ...]) -> Observation: ...
+    def apply(self, cmd: Command) -> None: ...
+    def columns(self) -> list[tuple[str, int]]: ...
+    def sparse_columns(self) -> list[tuple[str, int]]: ...
+    def values(self, obs: Observation, cmd: Command, step_us: float, out: list[float]) -> None: ...
+
+
+class _PoseCache:
+    """Delivered pose samples as :class:`TrackedPose`, built once per sample."""
+
+    def __init__(self) -> None:
+        self._poses: dict[str, TrackedPose] = {}
+
+    def get(self, key: str, sample: np.ndarray | None, stamp: float) -> TrackedPose | None:
+        if sample is None:
+            return None
+        cached = self._poses.get(key)
+        if cached is not None and cached.stamp_s == stamp:
+            return cached
+        q = sample[3:7]
+        n = float(np.sqrt(q @ q))
+        q = q / n if math.isfinite(n) and n > 0 else q.copy()
+        pose = TrackedPose(stamp_s=float(stamp), p_world=sample[:3].copy(), q_world=q)
+        self._poses[key] = pose
+        return pose
+
+
+def _common_values(obs: Observation, cmd: Command, step_us: float, v: list[float]) -> None:
+    """The columns of :data:`_COMMON_COLUMNS`, in order."""
+    v += obs.p_world_ee.tolist()
+    v += obs.q_world_ee.tolist()
+    v += obs.twist_world_ee.tolist()
+    v.append(cmd.grip_force_N)
+    fn = obs.finger_normal_N
+    v.append(math.nan if fn is None else 0.5 * float(fn[0] + fn[1]))
+    v.append(obs.gripper_width_m)
+    v += cmd.p_world_target.tolist()
+    v += cmd.q_world_target.tolist()
+    v += cmd.twist_target.tolist()
+    v.append(step_us)
+
+
+class RobotBody:
+    """A torque-controlled arm with a parallel hand and a wrist F/T sensor.
+
+    Args:
+        name: the body's name in the scene (``"robot"``, ``"right"``...).
+        arm: runtime access to the arm in the compiled model.
+        hand: the hand's description.
+        impedance: the Cartesian impedance law (seed 001 eq. 2-4) of this arm.
+        gripper: the gripper force law of this hand.
+        root_body: MuJoCo id of the arm's base body.
+        pad_geoms: the hand's pad geom ids.
+    """
+
+    kind = "robot"
+
+    def __init__(
+        self,
+        name: str,
+        arm: Arm,
+        hand: HandParams,
+        impedance: ImpedanceController,
+        gripper: GripperController,
+        root_body: int,
+        pad_geoms: tuple[int, ...],
+    ) -> None:
+        self.name = name
+        self.arm = arm
+        self.hand = hand
+        self.impedance = impedance
+        self.gripper = gripper
+        self.root_body = root_body
+        self.pad_geoms = pad_geoms
+        self.tau = np.zeros(arm.n_joints)
+        self._poses = _PoseCache()
+        self._ft_absent = [0.0] + [math.nan] * 6
+
+    def make_sensors(self, config: SensorsConfig, rng: np.random.Generator) -> None:
+        """Draw this body's sensors (biases, noise streams) from ``rng``."""
+        self.ft = SampledSensor(config.ft, 6, rng)
+        self.fingers = SampledSensor(config.finger, 2 * len(self.pad_geoms), rng)
+        self.tracker = SampledSensor(config.tracker, 7, rng, noise_mask=_POSE_NOISE_MASK)
+
+    def sensors(self) -> tuple[SampledSensor, ...]:
+        """Every sensor of the body."""
+        return (self.ft, self.fingers, self.tracker)
+
+    def hand_pose(self) -> np.ndarray:
+        """True TCP pose ``[p; q]`` ``(7,)`` (what a partner's sensors observe)."""
+        p, q = self.arm.tcp_pose()
+        return np.concatenate((p, q))
+
+    def push_sensors(self, t: float, contacts: Any, partner: Body, object_pose: Any) -> None:
+        """Offer this tick's true values to the sensors that are due."""
+        self.ft.push(t, self.arm.ft_wrench_tool_on_arm())
+        if self.fingers.due(t):
+            n, s = contacts.pad_normal_N[self.name], contacts.pad_tangential_N[self.name]
+            self.fingers.push(t, np.concatenate((n, s)))
+        if self.tracker.due(t):
+            self.tracker.push(t, partner.hand_pose())
+
+    def observe(self, t: float, cues: tuple[str, ...]) -> Observation:
+        """The robot's observation: encoders and kinematics, F/T, pads, the tracked partner."""
+        s = self.arm.read_state()  # overwritten next tick: the observation gets copies
+        p_ft, q_ft = self.arm.ft_pose()
+        w, _ = self.ft.read(t)
+        fingers, _ = self.fingers.read(t)
+        tracked, stamp = self.tracker.read(t)
+        k = len(self.pad_geoms)
+        return Observation(
+            t_s=t,
+            p_world_ee=s.p_world_tcp.copy(),
+            q_world_ee=s.q_world_tcp.copy(),
+            twist_world_ee=s.twist_tcp.copy(),
+            wrench_ft=None if w is None else w.copy(),
+            q_world_ft=q_ft,
+            p_world_ft=p_ft,
+            gripper_width_m=s.width,
+            finger_normal_N=None if fingers is None else fingers[:k].copy(),
+            finger_tangential_N=None if fingers is None else fingers[k:].copy(),
+            partner=self._poses.get("tracker", tracked, stamp),
+            cues=cues,
+        )
+
+    def apply(self, cmd: Command) -> None:
+        """Impedance law and gripper law -> actuator controls (joint torques in :attr:`tau`)."""
+        arm = self.arm
+        s = arm.read_state()  # pose, twist, J, M, bias, q, dq, fingers: one buffer, one call
+        tau = self.impedance.torque(
+            s.J, s.twist_tcp, s.p_world_tcp, s.q_world_tcp, cmd, s.bias, s.M, s.q, s.dq
+        )
+        self.tau = arm.set_torque(tau)
+        grip = self.gripper.step(s.width, s.finger_q, s.finger_dq, cmd.grip_force_N)
+        arm.set_finger_forces(grip)
+
+    def columns(self) -> list[tuple[str, int]]:
+        """Columns recorded every tick, relative to the role's prefix."""
+        n = self.arm.n_joints
+        return [*_COMMON_COLUMNS, ("joint/position", n), ("joint/effort", n)]
+
+    def sparse_columns(self) -> list[tuple[str, int]]:
+        """Columns recorded from their first delivered sample on."""
+        return [("ft/wrench", 6)]
+
+    def values(self, obs: Observation, cmd: Command, step_us: float, out: list[float]) -> None:
+        """Append this tick's values in :meth:`columns` then :meth:`sparse_columns` order."""
+        _common_values(obs, cmd, step_us, out)
+        out += self.arm.q().tolist()
+        out += self.tau.tolist()
+        w = obs.wrench_ft
+        if w is None:
+            out += self._ft_absent
+        else:
+            out.append(1.0)  # the sparse topic's presence column
+            out += w.tolist()
+
+
+class HumanBody:
+    """A simulated person's compliant hand and arm, and its senses.
+
+    Args:
+        name: the body's name in the scene (``"human"``, ``"human_b"``...).
+        hand: the hand's plant in the compiled model.
+        params: its physical parameters.
+        model: the compiled model (for the object's frame).
+        root_body: MuJoCo id of the hand's body.
+    """
+
+    kind = "human"
+
+    def __init__(self, name: str, hand: HumanHand, params: HumanHandParams, root_body: int) -> None:
+        self.name = name
+        self.hand = hand
+        self.params = params
+        self.root_body = root_body
+        self.pad_geoms = tuple(hand.pad_geom_ids)
+        self._poses = _PoseCache()
+
+    def make_sensors(self, config: SensorsConfig, rng: np.random.Generator) -> None:
+        """Draw this body's senses (biases, noise streams) from ``rng``."""
+        self.touch = SampledSensor(config.touch, 2 * len(self.pad_geoms), rng)
+        self.sight_partner = SampledSensor(config.vision, 7, rng, noise_mask=_POSE_NOISE_MASK)
+        self.sight_object = SampledSensor(config.vision, 7, rng, noise_mask=_POSE_NOISE_MASK)
+
+    def sensors(self) -> tuple[SampledSensor, ...]:
+        """Every sense of the body."""
+        return (self.touch, self.sight_partner, self.sight_object)
+
+    def hand_pose(self) -> np.ndarray:
+        """True grasp-frame pose of the hand ``[p; q]`` ``(7,)``."""
+        p, q = self.hand.pose()
+        return np.concatenate((p, q))
+
+    def push_sensors(self, t: float, contacts: Any, partner: Body, object_pose: Any) -> None:
+        """Offer this tick's true values to the senses that are due."""
+        if self.touch.due(t):
+            n, s = contacts.pad_normal_N[self.name], contacts.pad_tangential_N[self.name]
+            self.touch.push(t, np.concatenate((n, s)))
+        if self.sight_partner.due(t):
+            self.sight_partner.push(t, partner.hand_pose())
+        if self.sight_object.due(t):
+            # What a person sees is the object (its frame), not its centre of mass.
+            self.sight_object.push(t, object_pose())
+
+    def observe(self, t: float, cues: tuple[str, ...]) -> Observation:
+        """The person's observation: its own hand, touch, and what it sees."""
+        hand = self.hand
+        p, q = hand.pose()
+        touch, _ = self.touch.read(t)
+        seen_partner, st_p = self.sight_partner.read(t)
+        seen_obj, st_o = self.sight_object.read(t)
+        k = len(self.pad_geoms)
+        return Observation(
+            t_s=t,
+            p_world_ee=p,
+            q_world_ee=q,
+            twist_world_ee=hand.twist(),
+            gripper_width_m=hand.width_m(),
+            finger_normal_N=None if touch is None else touch[:k].copy(),
+            finger_tangential_N=None if touch is None else touch[k:].copy(),
+            partner=self._poses.get("partner", seen_partner, st_p),
+            object=self._poses.get("object", seen_obj, st_o),
+            cues=cues,
+        )
+
+    def apply(self, cmd: Command) -> None:
+        """The compliant arm and grip: forces on the hand, never a pose."""
+        self.hand.apply(cmd)
+
+    def columns(self) -> list[tuple[str, int]]:
+        """Columns recorded every tick, relative to the role's prefix."""
+        return list(_COMMON_COLUMNS)
+
+    def sparse_columns(self) -> list[tuple[str, int]]:
+        """None: a person has no sparse channel."""
+        return []
+
+    def values(self, obs: Observation, cmd: Command, step_us: float, out: list[float]) -> None:
+        """Append this tick's values in :meth:`columns` order."""
+        _common_values(obs, cmd, step_us, out)
+
+
+def body_root(model: mujoco.MjModel, name: str) -> int:
+    """Id of the MuJoCo body named ``name`` (a body's root)."""
+    return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name))

@@ -2,8 +2,8 @@
 
     python benchmarks/bench_realtime.py --seeds 5 --out runs/bench_realtime.jsonl
 
-Runs ``r2h`` and ``h2r`` with the threshold controller for each seed and
-prints the median real-time factor (simulated seconds per wall second of the
+Runs ``r2h``, ``h2r`` and ``r2r`` (the controller in both arms) with the
+threshold controller for each seed and prints the median real-time factor (simulated seconds per wall second of the
 world loop) and the controller's median and p99 ``step`` time. Results are
 appended one JSON line per trial, so an interrupted benchmark resumes where it
 stopped (trials already in the file are skipped). Timings depend on the
@@ -29,7 +29,7 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--scenarios", nargs="+", default=["r2h", "h2r"])
+    ap.add_argument("--scenarios", nargs="+", default=["r2h", "h2r", "r2r"])
     ap.add_argument("--controller", default="threshold")
     ap.add_argument("--out", type=Path, default=Path("runs/bench_realtime.jsonl"))
     args = ap.parse_args()

@@ -55,3 +55,52 @@ def test_to_dict_round_trips_through_replace():
     cfg = ScenarioConfig(seed=4, object="box-small")
     again = replace_from_dict(ScenarioConfig(), {k: v for k, v in to_dict(cfg).items()})
     assert again == cfg
+
+
+def test_every_scene_parameter_reaches_the_built_scene(tmp_path):
+    """Impedance gains, the gripper law, the hand and the dual arm come from TOML too."""
+    from handoverkit.runner import build_world
+
+    path = tmp_path / "scene.toml"
+    path.write_text(
+        "timeout_s = 1.0\n"
+        "[robot]\nhand = 'franka'\n"
+        "[robot.impedance]\nstiffness = [800.0, 800.0, 800.0, 50.0, 50.0, 50.0]\n"
+        "nullspace_stiffness = 4.0\n"
+        "[robot.gripper]\ntouch_force_N = 0.5\n"
+        "[sensors.touch]\nlatency_s = 0.08\n"
+    )
+    cfg = build_config(RunOptions(scenario="r2h", config_path=path))
+    body = build_world(cfg).scene.bodies["robot"]
+    params = body.impedance.params
+    assert params.stiffness == (800.0, 800.0, 800.0, 50.0, 50.0, 50.0)
+    assert params.nullspace_stiffness == 4.0
+    assert params.q_nullspace is not None  # unset: the start configuration
+    assert body.gripper.touch_force_N == 0.5
+    assert body.hand.name == "franka_hand"
+    assert cfg.sensors.touch.latency_s == 0.08
+    r2r = tmp_path / "r2r.toml"
+    r2r.write_text("[dual_arm.left]\nstart_pos = [-0.2, 0.45, 0.95]\n")
+    cfg = build_config(RunOptions(scenario="r2r", config_path=r2r))
+    left = build_world(cfg).scene.bodies["left"]
+    p, _ = left.arm.tcp_pose()
+    assert p == pytest.approx((-0.2, 0.45, 0.95), abs=1e-3)
+    with pytest.raises(ConfigError, match="GripperParams.touch_force_N"):
+        replace_from_dict(ScenarioConfig(), {"robot": {"gripper": {"touch_force_N": -1.0}}})
+
+
+def test_literature_defaults_are_pinned():
+    """Defaults the docs attribute to a source: changing one must fail here."""
+    from handoverkit.control.gripper import GripperParams
+    from handoverkit.controllers.threshold import ThresholdParams
+    from handoverkit.human.behaviour import SimulatedHuman
+    from handoverkit.sim.sensors import SENSOR_PRESETS
+
+    assert SENSOR_PRESETS["touch"].latency_s == 0.060  # Johansson & Westling 1984
+    assert SENSOR_PRESETS["ft"].rate_hz == 1000.0 and SENSOR_PRESETS["tracker"].rate_hz == 120.0
+    assert SENSOR_PRESETS["vision"].latency_s == 0.100
+    assert SimulatedHuman.period_s == 0.005
+    assert GripperParams().touch_force_N == 1.0
+    t = ThresholdParams()
+    assert (t.stop_distance_m, t.release_alpha) == (0.10, 0.2)  # seed 000 VI-3
+    assert (t.carry_ramp_s, t.raise_m) == (0.3, 0.02)

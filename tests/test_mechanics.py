@@ -18,8 +18,10 @@ from handoverkit.mechanics import (
     grasp_matrix_inv,
     gravity_wrench,
     motion_wrench,
+    motion_wrench_series,
     split_wrench,
     split_wrench_pair,
+    split_wrench_pair_series,
     wrench_about,
     wrench_com_from_sensor,
     wrench_to_frame,
@@ -383,28 +385,150 @@ def test_accelerating_moves_force_into_the_motion_share_not_the_load_share() -> 
 
 def test_pair_degenerate_cases_and_symmetry() -> None:
     g_o = gravity_wrench(BAR)
-    # Nobody holds it (free fall): 0.5 each by definition, the missing weight is internal.
+    # Nobody holds it (free fall): nobody takes part, so nobody has a share, and the
+    # identity still holds because free fall is u_mot = -g_o.
     u_fall = motion_wrench(BAR, np.r_[GRAVITY, 0, 0, 0], [0, 0, 0])
     sg, sr = split_wrench_pair(ZERO6, ZERO6, u_fall, g_o)
-    assert (sg.alpha, sr.alpha, sg.beta_f, sr.beta_f) == (0.5, 0.5, 0.5, 0.5)
+    assert (sg.alpha, sr.alpha, sg.beta_f, sr.beta_f, sg.beta_tau, sr.beta_tau) == (0,) * 6
+    np.testing.assert_array_equal(np.r_[sg.u_int, sr.u_int], np.zeros(12))
     np.testing.assert_allclose(sg.u_int + sr.u_int, -(u_fall + g_o), atol=1e-12)
-    np.testing.assert_allclose(sg.u_int + sr.u_int, ZERO6, atol=1e-12)  # free fall: u_mot = -g_o
-    # Swapping the parties swaps the results bit for bit.
+    # Both hold the object at rest but push only sideways (it rests on something
+    # else): eq. 7 gives 0 to both, so 0.5 each keeps eq. 3 and the weight nobody
+    # carries shows in the sum of the internal wrenches.
+    side = np.array([2.0, 0, 0, 0, 0, 0])
+    sg, sr = split_wrench_pair(side, -side, ZERO6, g_o)
+    assert (sg.alpha, sr.alpha, sg.beta_f, sr.beta_f) == (0.5, 0.5, 0.5, 0.5)
+    np.testing.assert_allclose(sg.u_int + sr.u_int, -g_o, atol=1e-12)
+    # Swapping the parties (wrenches and contact flags) swaps the results bit for bit.
     rng = np.random.default_rng(0)
-    for _ in range(20):
+    for k in range(40):
         u_g, u_r, u_mot = rng.normal(size=(3, 6)) * 3 + np.array([[0, 0, 2.0, 0, 0, 0]])
-        a, b = split_wrench_pair(u_g, u_r, u_mot, g_o)
-        b2, a2 = split_wrench_pair(u_r, u_g, u_mot, g_o)
+        on_g, on_r = bool(k % 4 != 1), bool(k % 4 != 2)
+        a, b = split_wrench_pair(u_g, u_r, u_mot, g_o, touching_g=on_g, touching_r=on_r)
+        b2, a2 = split_wrench_pair(u_r, u_g, u_mot, g_o, touching_g=on_r, touching_r=on_g)
         assert (a.alpha, a.beta_f, a.beta_tau) == (a2.alpha, a2.beta_f, a2.beta_tau)
         assert (b.alpha, b.beta_f, b.beta_tau) == (b2.alpha, b2.beta_f, b2.beta_tau)
         np.testing.assert_array_equal(a.u_int, a2.u_int)
+
+
+def test_a_party_without_contact_has_no_share() -> None:
+    """Seed 000 eq. 3-4 over the hands on the object: the one that let go carries nothing."""
+    g_o = gravity_wrench(BAR)
+    u_mot = motion_wrench(BAR, [0.5, 0, -1.0, 0, 0, 0], [0, 0, 0])
+    u_r = g_o + 0.8 * u_mot + np.r_[0.3, 0, 0, 0, 0, 0.01]
+    u_g = 0.2 * u_mot - np.r_[0.3, 0, 0, 0, 0, 0.01]  # something the flag says is not a grasp
+    sg, sr = split_wrench_pair(u_g, u_r, u_mot, g_o, touching_g=False)
+    assert (sg.alpha, sg.beta_f, sg.beta_tau) == (0.0, 0.0, 0.0)
+    assert (sr.alpha, sr.beta_f, sr.beta_tau) == (1.0, 1.0, 1.0)
+    np.testing.assert_array_equal(np.r_[sg.u_mot, sg.u_load], np.zeros(12))
+    np.testing.assert_array_equal(sg.u_int, u_g)  # all of it: it is not a share of anything
+    np.testing.assert_allclose(sr.u_int, u_r - u_mot - g_o, atol=1e-12)
+    np.testing.assert_allclose(sg.u_int + sr.u_int, (u_g + u_r) - (u_mot + g_o), atol=1e-12)
+    # Neither touches: no shares at all.
+    sg, sr = split_wrench_pair(u_g, u_r, u_mot, g_o, touching_g=False, touching_r=False)
+    assert (sg.alpha, sr.alpha, sg.beta_f, sr.beta_f) == (0.0, 0.0, 0.0, 0.0)
+    np.testing.assert_array_equal(np.r_[sg.u_int, sr.u_int], np.r_[u_g, u_r])
+
+
+def test_released_giver_gets_no_load_while_the_receiver_lowers_the_object() -> None:
+    """After the release the object accelerates down in the receiver's hand.
+
+    f_mot points down and the receiver pushes up, so both clamped eq. 6 betas
+    are 0. Handing out 0.5 of f_mot to each party regardless of contact gave
+    the empty-handed giver ``alpha_g = 0.5 a / g`` (0.15 here, inside a 5 %
+    passing band); the giver has let go (and its wrench is zero), so it gets 0.
+    """
+    g_o = gravity_wrench(BAR)
+    a_down = 3.0
+    u_mot = motion_wrench(BAR, [0, 0, -a_down, 0, 0, 0], [0, 0, 0])
+    u_r = g_o + u_mot  # the receiver alone: m (g - a) up
+    assert 0.05 < 0.5 * a_down / 9.81 < 0.95  # the old convention's alpha_g: in the band
+    for touching_g in (False, True):  # the flag, or just the zero wrench, rules it out
+        sg, sr = split_wrench_pair(ZERO6, u_r, u_mot, g_o, touching_g=touching_g)
+        assert (sg.alpha, sg.beta_f, sg.beta_tau) == (0.0, 0.0, 0.0)
+        assert sr.alpha == 1.0 and sr.beta_f == 1.0
+        np.testing.assert_array_equal(sg.u_int, ZERO6)
+        np.testing.assert_allclose(sr.u_int, ZERO6, atol=1e-12)  # it does all, exactly
+
+
+def test_series_split_equals_the_per_sample_split_bit_for_bit() -> None:
+    rng = np.random.default_rng(1)
+    n = 400
+    g_o = gravity_wrench(BAR)
+    u_g = rng.normal(size=(n, 6)) * 3 + np.r_[0, 0, 2.0, 0, 0, 0]
+    u_r = rng.normal(size=(n, 6)) * 3 + np.r_[0, 0, 2.0, 0, 0, 0]
+    u_mot = rng.normal(size=(n, 6)) * 2
+    u_g[::7] = 0.0  # released hands
+    u_r[3::11] = 0.0
+    u_mot[::5] = 0.0  # an object at rest (the 0.5 convention for the betas)
+    u_g[17] = np.r_[1.0, 0, 0, 0, 0, 0]  # sideways pushes only: the 0.5 convention for alpha
+    u_r[17] = -u_g[17]
+    u_mot[17] = 0.0
+    u_g[23, 2] = math.nan  # NaN stays NaN
+    on_g, on_r = rng.random(n) > 0.2, rng.random(n) > 0.2
+    on_g[17] = on_r[17] = True
+    sg, sr = split_wrench_pair_series(u_g, u_r, u_mot, g_o, touching_g=on_g, touching_r=on_r)
+    for i in range(n):
+        eg, er = split_wrench_pair(
+            u_g[i], u_r[i], u_mot[i], g_o, touching_g=bool(on_g[i]), touching_r=bool(on_r[i])
+        )
+        for series, one in ((sg, eg), (sr, er)):
+            got = (series.alpha[i], series.beta_f[i], series.beta_tau[i])
+            np.testing.assert_array_equal(got, (one.alpha, one.beta_f, one.beta_tau))
+            for name in ("u_mot", "u_load", "u_int"):
+                np.testing.assert_array_equal(getattr(series, name)[i], getattr(one, name))
+    assert sg.alpha[17] == sr.alpha[17] == 0.5
+    assert math.isnan(sg.alpha[23])
+    # Scalar flags broadcast.
+    all_on = split_wrench_pair_series(u_g, u_r, u_mot, g_o)[0]
+    assert all_on.alpha[5] == split_wrench_pair(u_g[5], u_r[5], u_mot[5], g_o)[0].alpha
+
+
+def test_motion_wrench_series_equals_the_per_sample_wrench() -> None:
+    rng = np.random.default_rng(2)
+    n = 50
+    accel = rng.normal(size=(n, 6)) * 3
+    omega = rng.normal(size=(n, 3))
+    R = matrix_from_quat(quat_normalize(rng.normal(size=(n, 4))))
+    got = motion_wrench_series(BAR, accel, omega, R)
+    want = np.array([motion_wrench(BAR, accel[i], omega[i], R[i]) for i in range(n)])
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        motion_wrench_series(BAR, accel, omega),
+        [motion_wrench(BAR, accel[i], omega[i]) for i in range(n)],
+        rtol=1e-12,
+        atol=1e-12,
+    )
+
+
+def test_series_functions_reject_bad_input() -> None:
+    g_o = gravity_wrench(BAR)
+    u = np.zeros((4, 6))
+    with pytest.raises(InputError, match=r"u_r: expected shape \(4, 6\)"):
+        split_wrench_pair_series(u, np.zeros((3, 6)), u, g_o)
+    with pytest.raises(InputError, match="g_o"):
+        split_wrench_pair_series(u, u, u, np.zeros(3))
+    with pytest.raises(InputError, match=r"touching_g.*bool"):
+        split_wrench_pair_series(u, u, u, g_o, touching_g=np.ones(4))
+    with pytest.raises(InputError, match=r"touching_r.*\(4,\)"):
+        split_wrench_pair_series(u, u, u, g_o, touching_r=np.ones(3, dtype=bool))
+    with pytest.raises(InputError, match="finite"):
+        split_wrench_pair_series(np.full((4, 6), math.nan), u, u, g_o, check=True)
+    with pytest.raises(InputError, match="zero torque"):
+        split_wrench_pair_series(u, u, u, g_o + np.r_[0, 0, 0, 1.0, 0, 0], check=True)
+    with pytest.raises(InputError, match="numeric"):
+        split_wrench_pair_series([["a"] * 6], u[:1], u[:1], g_o)
+    with pytest.raises(InputError, match=r"R_world_obj.*\(4, 3, 3\)"):
+        motion_wrench_series(BAR, u, np.zeros((4, 3)), np.eye(3))
+    with pytest.raises(InputError, match="omega"):
+        motion_wrench_series(BAR, u, np.zeros((4, 6)))
 
 
 # ----------------------------------------------------------------------- property test
 
 
 @st.composite
-def _scenes(draw: st.DrawFn) -> tuple[RigidObject, np.ndarray, np.ndarray, np.ndarray]:
+def _scenes(draw: st.DrawFn) -> tuple[RigidObject, np.ndarray, np.ndarray, np.ndarray, bool, bool]:
     mass = draw(st.floats(0.01, 50.0))
     moments = np.array([draw(st.floats(1e-5, 1.0)) for _ in range(2)])
     third = draw(st.floats(abs(moments[0] - moments[1]) + 1e-6, moments.sum()))
@@ -417,28 +541,35 @@ def _scenes(draw: st.DrawFn) -> tuple[RigidObject, np.ndarray, np.ndarray, np.nd
     zero_or = st.one_of(st.just(0.0), st.floats(-1e-6, 1e-6), big)
     accel = np.array([draw(zero_or) for _ in range(6)])
     omega = np.array([draw(zero_or) for _ in range(3)]) * 0.2
-    u_g = np.array([draw(big) for _ in range(6)])
-    u_r = np.array([draw(big) for _ in range(6)])
-    return obj, motion_wrench(obj, accel, omega, R), u_g, u_r
+    u_g = np.array([draw(big) for _ in range(6)]) * draw(st.sampled_from([0.0, 1.0, 1.0]))
+    u_r = np.array([draw(big) for _ in range(6)]) * draw(st.sampled_from([0.0, 1.0, 1.0]))
+    on_g, on_r = draw(st.booleans()), draw(st.booleans())
+    return obj, motion_wrench(obj, accel, omega, R), u_g, u_r, on_g, on_r
 
 
 @settings(max_examples=300, deadline=None, derandomize=True, database=None)
 @given(_scenes())
 def test_split_property_bounds_sums_and_identity(scene) -> None:
-    obj, u_mot, u_g, u_r = scene
+    obj, u_mot, u_g, u_r, on_g, on_r = scene
     g_o = gravity_wrench(obj)
     single = split_wrench(u_g, u_mot, g_o, check=True)
-    sg, sr = split_wrench_pair(u_g, u_r, u_mot, g_o, check=True)
+    sg, sr = split_wrench_pair(u_g, u_r, u_mot, g_o, touching_g=on_g, touching_r=on_r, check=True)
     for s in (single, sg, sr):
         assert isinstance(s, WrenchSplit)
         for value in (s.alpha, s.beta_f, s.beta_tau):
             assert 0.0 <= value <= 1.0
         for arr in (s.u_mot, s.u_load, s.u_int):
             assert np.all(np.isfinite(arr))
+    np.testing.assert_allclose(sg.u_mot + sg.u_load + sg.u_int, u_g, atol=1e-9)
+    np.testing.assert_allclose(single.u_mot + single.u_load + single.u_int, u_g, atol=1e-9)
+    part_g, part_r = on_g and bool(np.any(u_g)), on_r and bool(np.any(u_r))
+    for part, s in ((part_g, sg), (part_r, sr)):
+        if not part:  # no contact or no force: no share of anything (eq. 3 over the others)
+            assert (s.alpha, s.beta_f, s.beta_tau) == (0.0, 0.0, 0.0)
+    if not (part_g or part_r):
+        return
     assert sg.alpha + sr.alpha == 1.0
     assert sg.beta_f + sr.beta_f == 1.0
     assert sg.beta_tau + sr.beta_tau == 1.0
-    np.testing.assert_allclose(sg.u_mot + sg.u_load + sg.u_int, u_g, atol=1e-9)
-    np.testing.assert_allclose(single.u_mot + single.u_load + single.u_int, u_g, atol=1e-9)
     scale = 1.0 + np.abs(np.concatenate([u_g, u_r, u_mot, g_o])).max()
     np.testing.assert_allclose(sg.u_int + sr.u_int, (u_g + u_r) - (u_mot + g_o), atol=1e-12 * scale)

@@ -7,14 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from handoverkit.errors import ConfigError, InputError
+from handoverkit.errors import ConfigError
 from handoverkit.metrics import (
     FAILURES,
     METRIC_KEYS,
     compute_metrics,
     internal_wrench_series,
     load_share_series,
-    passing_interval,
+    passing_phase,
     sensed_load_share_series,
 )
 from handoverkit.trial import Trial
@@ -96,16 +96,16 @@ def handover_trial(
     return tr
 
 
-# --------------------------------------------------------------------------- passing interval
+# --------------------------------------------------------------------------- passing phase
 
 
-def test_linear_ramp_passing_time_is_exact() -> None:
+def test_linear_ramp_passing_time_is_the_band_duration() -> None:
     t = np.arange(0, 3.0, DT)
-    window = passing_interval(t, alpha_ramp(t), 0.05)
-    assert window is not None
-    assert window[0] == pytest.approx(1.025, abs=1e-9)
-    assert window[1] == pytest.approx(1.475, abs=1e-9)
-    assert window[1] - window[0] == pytest.approx(0.45, abs=1e-9)
+    phase = passing_phase(t, alpha_ramp(t), 0.05)
+    # A ramp 1 -> 0 over 1.0-1.5 s is inside the band from 1.025 to 1.475 s.
+    assert phase.duration_s == pytest.approx(0.45, abs=DT)
+    assert phase.start_s == pytest.approx(1.025, abs=1.5 * DT)  # the first sample inside
+    assert phase.end_s == pytest.approx(1.475, abs=1.5 * DT)  # the end of the last one
 
 
 @pytest.mark.parametrize("eps", [0.02, 0.1, 0.25])
@@ -115,38 +115,8 @@ def test_random_ramps_give_their_band_duration(eps: float) -> None:
         dt = rng.uniform(2e-4, 5e-3)
         t = np.arange(0.0, 4.0, dt)
         t0, dur = rng.uniform(0.5, 1.5), rng.uniform(0.2, 1.5)
-        window = passing_interval(t, alpha_ramp(t, t0, t0 + dur), eps)
-        assert window is not None
-        assert window[1] - window[0] == pytest.approx((1 - 2 * eps) * dur, abs=1e-9)
-
-
-def test_passing_interval_is_the_final_transfer() -> None:
-    t = np.arange(10) * 0.1
-    a = np.array([1.0, 0.5, 1.0, 1.0, 0.5, 0.5, 0.0, 0.5, 0.0, 0.0])
-    # The early dip (sample 1) is not part of it; the dip to 0 and back (samples
-    # 6-7) is. Exits at 0.95 and 0.05 interpolate between 1/0.5 and 0.5/0.
-    window = passing_interval(t, a, 0.05)
-    assert window == pytest.approx((0.3 + 0.1 * 0.05 / 0.5, 0.7 + 0.1 * 0.45 / 0.5))
-    # Without a top before it, the phase starts at the first entry.
-    a2 = np.array([0.5, 0.5, 0.0, 0.0])
-    assert passing_interval(np.arange(4) * 0.1, a2, 0.05) == pytest.approx((0.0, 0.1 + 0.09))
-
-
-def test_passing_interval_none_and_nan() -> None:
-    t = np.arange(5, dtype=float)
-    assert passing_interval(t, np.ones(5)) is None
-    assert passing_interval(t, np.array([1.0, np.nan, np.nan, 0.0, 0.0])) is None
-    # A NaN next to the in-band sample: the end is the sample itself.
-    assert passing_interval(t, np.array([1.0, np.nan, 0.5, np.nan, 0.0])) == (2.0, 2.0)
-    # In band at the first and last sample: the interval is the whole record.
-    assert passing_interval(t, np.full(5, 0.5)) == (0.0, 4.0)
-
-
-def test_passing_interval_rejects_bad_input() -> None:
-    with pytest.raises(ConfigError, match="eps"):
-        passing_interval(np.arange(3.0), np.ones(3), 0.6)
-    with pytest.raises(InputError, match="samples"):
-        passing_interval(np.arange(3.0), np.ones(4))
+        phase = passing_phase(t, alpha_ramp(t, t0, t0 + dur), eps)
+        assert phase.duration_s == pytest.approx((1 - 2 * eps) * dur, abs=dt)
 
 
 # --------------------------------------------------------------------------- ground truth
@@ -202,7 +172,8 @@ def test_sensed_passing_time_from_robot_alpha_hat(robot_role: str) -> None:
     t, a_g = sensed_load_share_series(tr)
     np.testing.assert_allclose(a_g, alpha_ramp(t), atol=1e-12)
     m = compute_metrics(tr)
-    assert m["passing_time_sensed_s"] == pytest.approx(0.45, abs=1e-9)
+    # The estimate is counted sample by sample: the 0.45 s band of the ramp, to a sample.
+    assert m["passing_time_sensed_s"] == pytest.approx(0.45, abs=1.5 * DT)
     assert m["internal_force_mean_sensed_N"] is None  # no f_int_hat signal recorded
 
 
@@ -210,13 +181,19 @@ def test_sensed_internal_force_signal() -> None:
     tr = handover_trial()
     t = tr.series("/truth/giver/wrench").t
     tr.set_series("/giver/signal/f_int_hat", t, np.where((t > 1.1) & (t < 1.2), 8.0, 2.0))
+    # A spike while the estimate is out of the band (before the ramp) does not count.
+    tr.set_series(
+        "/giver/signal/f_int_hat",
+        t,
+        np.where((t > 1.1) & (t < 1.2), 8.0, np.where((t > 0.5) & (t < 0.6), 30.0, 2.0)),
+    )
     m = compute_metrics(tr)
     assert m["internal_force_max_sensed_N"] == pytest.approx(8.0)
-    window_n = np.sum((t >= 1.025 - 1e-9) & (t <= 1.475 + 1e-9))
-    expected = (
-        8.0 * np.sum((t > 1.1) & (t < 1.2)) + 2.0 * (window_n - np.sum((t > 1.1) & (t < 1.2)))
-    ) / window_n
-    assert m["internal_force_mean_sensed_N"] == pytest.approx(expected)
+    a = alpha_ramp(t)
+    in_band = (a > 0.05) & (a < 0.95)
+    n_spike = np.sum((t > 1.1) & (t < 1.2))
+    expected = (8.0 * n_spike + 2.0 * (in_band.sum() - n_spike)) / in_band.sum()
+    assert m["internal_force_mean_sensed_N"] == pytest.approx(expected, rel=1e-12)
 
 
 # --------------------------------------------------------------------------- failures
@@ -297,12 +274,23 @@ def test_collision_and_earliest_failure_wins() -> None:
     assert compute_metrics(tr)["failure"] == "drop"
 
 
-def test_timeout_when_the_receiver_never_takes_it() -> None:
-    tr = handover_trial(release_s=10.0)  # the giver still holds at the end
+def test_stalemate_when_both_still_hold_at_the_end() -> None:
+    tr = handover_trial(release_s=10.0)  # the receiver holds, but the giver never lets go
+    tr.meta["end_reason"] = "timeout"  # what the world loop says in both cases
     m = compute_metrics(tr)
-    assert m["failure"] == "timeout"
+    assert m["failure"] == "stalemate"
     assert m["giver_release_time_s"] is None
     assert m["total_time_s"] is None
+
+
+def test_timeout_when_the_receiver_never_takes_it() -> None:
+    tr = handover_trial(release_s=10.0)
+    t = tr.series("/truth/receiver/contact").t
+    tr.set_series("/truth/receiver/contact", t, np.zeros(t.size))
+    tr.set_series("/truth/receiver/wrench", t, np.zeros((t.size, 6)))
+    m = compute_metrics(tr)
+    assert m["failure"] == "timeout"
+    assert m["passing_time_s"] is None  # alone, the giver carries everything: alpha_g = 1
 
 
 def test_timeout_from_meta_without_contact_topics() -> None:
@@ -353,7 +341,7 @@ def test_robot_role_may_be_a_role_enum() -> None:
 
     tr = handover_trial()
     tr.meta["robot_role"] = Role.GIVER
-    assert compute_metrics(tr)["passing_time_sensed_s"] == pytest.approx(0.45, abs=1e-9)
+    assert compute_metrics(tr)["passing_time_sensed_s"] == pytest.approx(0.45, abs=1.5 * DT)
 
 
 def test_metrics_are_json_without_nan() -> None:

@@ -10,7 +10,7 @@ from matplotlib.image import imread
 
 from handoverkit.errors import ConfigError, MissingFileError
 from handoverkit.metrics import compute_metrics
-from handoverkit.plots import plot_timeline
+from handoverkit.plots import PASSING_GID, plot_load_share_estimate, plot_timeline, timeline_figure
 from handoverkit.trial import Trial
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -98,6 +98,60 @@ def test_shading_marks_the_passing_phase(tmp_path: Path) -> None:
     img0 = imread(plot_timeline(without, tmp_path / "b.png", dpi=60))
     grey0 = np.all(np.abs(img0[..., :3] - 0.91) < 0.03, axis=-1).sum()
     assert grey > 2000 > grey0
+
+
+def _strips(ax) -> np.ndarray:
+    """``[start, end)`` of every passing-phase strip drawn in ``ax``, sorted."""
+    found = [c for c in ax.collections if c.get_gid() == PASSING_GID]
+    assert len(found) <= 1
+    if not found:
+        return np.zeros((0, 2))
+    xs = [p.vertices[:, 0] for p in found[0].get_paths()]
+    return np.array(sorted((x.min(), x.max()) for x in xs))
+
+
+def test_shading_is_exactly_the_counted_samples() -> None:
+    """The grey strips are the samples compute_metrics counts, in every panel.
+
+    alpha_g chatters across the top of the band before the final ramp, and the
+    object dips in the receiver's hand after the giver let go; the strips must
+    add up to passing_time_s, start at passing_start_s, end at passing_end_s,
+    and leave the dip after the release unshaded.
+    """
+    dt = 1e-3
+    tr = small_handover(dt=dt)
+    t = tr.series("/truth/giver/wrench").t
+    u_g = np.array(tr.series("/truth/giver/wrench").values)
+    u_r = np.array(tr.series("/truth/receiver/wrench").values)
+    chatter = (t >= 0.95) & (t < 0.99)
+    a = np.where(chatter, np.where(np.arange(t.size) % 2 == 0, 0.5, 1.0), 1.0)
+    u_g[chatter, 2], u_r[chatter, 2] = a[chatter] * MASS * G, (1 - a[chatter]) * MASS * G
+    dip = (t >= 1.7) & (t < 1.8)  # the giver let go at 1.6 s
+    accel = np.zeros((t.size, 6))
+    accel[dip, 2] = -3.0
+    u_r[dip, 2] = MASS * (G - 3.0)
+    tr.set_series("/truth/giver/wrench", t, u_g)
+    tr.set_series("/truth/receiver/wrench", t, u_r)
+    tr.set_series("/truth/object/accel", t, accel)
+    m = compute_metrics(tr)
+    fig = timeline_figure(tr, m, dpi=60)
+    for ax in fig.axes[:4]:
+        strips = _strips(ax)
+        assert np.sum(strips[:, 1] - strips[:, 0]) == pytest.approx(m["passing_time_s"], abs=1e-9)
+        assert strips[0, 0] == pytest.approx(m["passing_start_s"], abs=1e-12)
+        assert strips[-1, 1] == pytest.approx(m["passing_end_s"], abs=1e-12)
+        assert len(strips) == 20 + 1  # the chatter's 20 single samples, then the ramp
+        assert strips[-1, 1] <= m["giver_release_time_s"]
+        assert not np.any((strips[:, 1] > 1.7) & (strips[:, 0] < 1.8))  # the dip: unshaded
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert labels.count("passing phase") == 1
+
+
+def test_synthetic_figure_shades_the_samples_in_the_band(tmp_path: Path) -> None:
+    t = np.arange(0.0, 2.0, 0.01)
+    a = np.clip(1.0 - (t - 1.0) / 0.5, 0.0, 1.0)
+    path = plot_load_share_estimate(t, a, a, 0 * t, 0 * t, tmp_path / "s.png", dpi=60)
+    assert path.read_bytes()[:8] == PNG_MAGIC
 
 
 def test_bad_arguments(tmp_path: Path) -> None:

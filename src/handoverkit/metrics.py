@@ -2,18 +2,27 @@
 
 The two measures of seed 000 (VI-4) come first: the **internal wrench** norm
 over the passing phase (eq. 2) and the **duration of the passing phase**,
+"the time during which both parties are supporting the object", computed as
 the time with ``eps_alpha < alpha_g < 1 - eps_alpha``. Both are computed from
-ground truth (the contact wrenches the simulator reports, split by
-:func:`handoverkit.mechanics.split_wrench_pair`), and, where the robot's own
-estimator recorded them, from its sensors (``..._sensed`` keys).
+ground truth: the contact wrenches the simulator reports, split per party by
+eq. 6-7 (:func:`handoverkit.mechanics.split_wrench_pair_series`, where a
+party that does not touch the object has ``alpha = 0``), and the contact
+flags. The passing phase is a set of **samples**: those with ``alpha_g`` in
+the band while both hands touch the object (:func:`passing_phase`); its
+duration is their count times the sample period, and the internal force is
+averaged over exactly those samples. Where a robot's estimator recorded its
+own load share, the ``..._sensed`` keys repeat the measure on it.
 
 Building blocks (pure functions of a trial or of arrays):
 
-- :func:`truth_split_series`: ground-truth ``alpha_g``, ``alpha_r`` and the
-  giver's internal wrench at every tick.
+- :func:`truth_split_series`: ground-truth ``alpha_g``, ``alpha_r``, the
+  giver's internal wrench and both contact flags at every tick.
 - :func:`load_share_series`, :func:`internal_wrench_series`: its parts.
-- :func:`sensed_load_share_series`: the robot's estimate as a giver share.
-- :func:`passing_interval`: the passing phase of a load-share series.
+- :func:`passing_phase`: the passing phase of a load-share series, sample by
+  sample (:class:`PassingPhase`).
+- :func:`sensed_load_share_series`, :func:`sensed_role`: a robot's estimate as
+  a giver share, and which robot it comes from.
+- :func:`robot_roles`, :func:`party_kinds`: who is a robot (from the meta).
 - :func:`compute_metrics`: the whole dictionary.
 
 Everything :func:`compute_metrics` returns is JSON-serialisable as it is:
@@ -22,16 +31,20 @@ are missing from the trial, or that is undefined for it (no passing phase, the
 giver never let go), is ``None``; NaN never appears, so
 ``json.dumps(metrics, allow_nan=False)`` works.
 
-Meta keys read (:attr:`Trial.meta`): ``robot_role`` (``"giver"`` or
-``"receiver"``), ``object_mass_kg`` and ``object_inertia_com`` (``(3, 3)`` or
-its diagonal, kg m^2, about the CoM in the object frame; without it the
-object's rotational inertia is neglected, which affects only the internal
-torque), ``wall_time_s``, ``end_reason`` (used only when contact topics are
-missing), and ``seed``, ``scenario``, ``controller``, ``object`` (copied).
+Meta keys read (:attr:`Trial.meta`): ``parties`` (``{"giver": {"body": ...,
+"kind": "robot" | "human", "name": ...}, "receiver": {...}}``, any pairing),
+or, in trials recorded before it, ``robot_role`` (``"giver"`` or
+``"receiver"``; the other party is the simulated human); ``object_mass_kg``
+and ``object_inertia_com`` (``(3, 3)`` or its diagonal, kg m^2, about the CoM
+in the object frame; without it the object's rotational inertia is
+neglected, which affects only the internal torque), ``wall_time_s``,
+``end_reason`` (used only when contact topics are missing), and ``seed``,
+``scenario``, ``controller``, ``object`` (copied).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,8 +54,8 @@ from handoverkit.errors import ConfigError, InputError
 from handoverkit.mechanics import (
     RigidObject,
     gravity_wrench,
-    motion_wrench,
-    split_wrench_pair,
+    motion_wrench_series,
+    split_wrench_pair_series,
 )
 from handoverkit.spatial import matrix_from_quat, quat_normalize
 from handoverkit.trial import Trial
@@ -59,6 +72,8 @@ METRIC_KEYS = (
     "failure",
     "total_time_s",
     "passing_time_s",
+    "passing_start_s",
+    "passing_end_s",
     "passing_time_sensed_s",
     "internal_force_mean_N",
     "internal_force_max_N",
@@ -78,14 +93,236 @@ METRIC_KEYS = (
 )
 """Every key :func:`compute_metrics` returns, in order."""
 
-FAILURES = (None, "drop", "timeout", "collision")
+FAILURES = (None, "drop", "timeout", "stalemate", "collision")
 """The values ``metrics["failure"]`` takes."""
+
+ROLES = ("giver", "receiver")
+"""The two roles of a handover; topics are keyed by them (``/giver/...``)."""
+
+PARTY_KINDS = ("robot", "human")
+"""The values of ``meta["parties"][role]["kind"]``."""
 
 SIGNAL_ALPHA_HAT = "alpha_hat"
 """Robot signal with its estimated *own* load share (``/<robot_role>/signal/alpha_hat``)."""
 
 SIGNAL_F_INT_HAT = "f_int_hat"
 """Robot signal with the norm of its estimated internal force, N (optional)."""
+
+
+# --------------------------------------------------------------------------- parties
+
+
+def party_kinds(meta: Mapping[str, Any]) -> dict[str, str]:
+    """What each role is: ``{"giver": "robot" | "human", "receiver": ...}``.
+
+    Read from ``meta["parties"][role]["kind"]`` when ``parties`` is present;
+    otherwise from the older ``meta["robot_role"]`` (a string or a
+    :class:`~handoverkit.party.Role`), whose partner is the simulated human.
+    ``{}`` when the meta says neither.
+
+    Raises:
+        InputError: ``parties`` present but not a mapping of both roles to
+            mappings with a ``kind`` in :data:`PARTY_KINDS`.
+    """
+    parties = meta.get("parties")
+    if parties is None:
+        role = _legacy_robot_role(meta)
+        if role is None:
+            return {}
+        return {r: ("robot" if r == role else "human") for r in ROLES}
+    if not isinstance(parties, Mapping):
+        raise InputError(
+            f"meta['parties']: expected a mapping of 'giver' and 'receiver' to party "
+            f"descriptions, got {type(parties).__name__} {parties!r}"
+        )
+    kinds = {}
+    for role in ROLES:
+        entry = parties.get(role)
+        kind = entry.get("kind") if isinstance(entry, Mapping) else None
+        kind = getattr(kind, "value", kind)
+        if kind not in PARTY_KINDS:
+            raise InputError(
+                f"meta['parties'][{role!r}]: expected a mapping with 'kind' one of "
+                f"{list(PARTY_KINDS)}, got {entry!r}"
+            )
+        kinds[role] = str(kind)
+    return kinds
+
+
+def robot_roles(meta: Mapping[str, Any]) -> tuple[str, ...]:
+    """The roles played by robots, in :data:`ROLES` order: ``()`` to ``("giver", "receiver")``.
+
+    r2h gives ``("giver",)``, h2r ``("receiver",)``, r2r both, h2h none (see
+    :func:`party_kinds` for the meta keys read).
+
+    Raises:
+        InputError: a malformed ``meta["parties"]``.
+    """
+    kinds = party_kinds(meta)
+    return tuple(r for r in ROLES if kinds.get(r) == "robot")
+
+
+def _legacy_robot_role(meta: Mapping[str, Any]) -> str | None:
+    """``meta["robot_role"]`` (a string or a :class:`Role`) if it names a role, else ``None``."""
+    role = meta.get("robot_role")
+    role = getattr(role, "value", role)
+    return role if role in ROLES else None
+
+
+def robot_role_of(meta: Mapping[str, Any]) -> str | None:
+    """The role of the trial's only robot, else ``None`` (no robot, or two).
+
+    Kept for code written against ``meta["robot_role"]``; new code should use
+    :func:`robot_roles`, which also covers r2r and h2h.
+
+    Raises:
+        InputError: a malformed ``meta["parties"]``.
+    """
+    roles = robot_roles(meta)
+    return roles[0] if len(roles) == 1 else None
+
+
+# --------------------------------------------------------------------------- passing phase
+
+
+def sample_durations(t: object) -> np.ndarray:
+    """How long each sample of a record lasts: ``t[i+1] - t[i]``, the last as the one before.
+
+    Sample ``i`` stands for the interval ``[t[i], t[i] + dt[i])``, so the
+    durations of a record add up to its span plus one period.
+
+    Args:
+        t: stamps ``(n,)``, s, finite and strictly increasing.
+
+    Returns:
+        ``(n,)``, s; ``[0.0]`` for a single sample (its period is unknown).
+
+    Raises:
+        InputError: ``t`` not 1-D, not finite or not strictly increasing.
+    """
+    ts = np.asarray(t, dtype=float)
+    if ts.ndim != 1:
+        raise InputError(f"sample_durations: t: expected shape (n,), got shape {ts.shape}")
+    if ts.size and not np.all(np.isfinite(ts)):
+        raise InputError(f"sample_durations: t: expected finite stamps, got {ts.size} with NaN/inf")
+    steps = np.diff(ts)
+    if np.any(steps <= 0.0):
+        i = int(np.flatnonzero(steps <= 0.0)[0])
+        raise InputError(
+            f"sample_durations: t: expected strictly increasing stamps, got t[{i}] = "
+            f"{ts[i]!r} s then t[{i + 1}] = {ts[i + 1]!r} s"
+        )
+    if ts.size < 2:
+        return np.zeros(ts.size)
+    return np.append(steps, steps[-1])
+
+
+@dataclass(frozen=True, eq=False)
+class PassingPhase:
+    """The passing phase of a record, sample by sample (seed 000 VI-4).
+
+    Attributes:
+        t: stamps ``(n,)``, s.
+        mask: ``(n,)`` bool: the samples counted as passing.
+        dt_s: ``(n,)``, s: each sample's duration (:func:`sample_durations`).
+    """
+
+    t: np.ndarray  # s, (n,)
+    mask: np.ndarray  # bool, (n,)
+    dt_s: np.ndarray  # s, (n,)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of counted samples."""
+        return int(np.count_nonzero(self.mask))
+
+    @property
+    def duration_s(self) -> float | None:
+        """Total duration, ``sum(dt_s[mask])`` (count x period), s; ``None`` if no sample counts."""
+        return float(self.dt_s[self.mask].sum()) if self.mask.any() else None
+
+    @property
+    def start_s(self) -> float | None:
+        """Stamp of the first counted sample, s; ``None`` if no sample counts."""
+        idx = np.flatnonzero(self.mask)
+        return float(self.t[idx[0]]) if idx.size else None
+
+    @property
+    def end_s(self) -> float | None:
+        """End of the last counted sample (its stamp plus its duration), s; ``None`` if none.
+
+        For an unbroken phase, ``end_s - start_s == duration_s``; a phase that
+        leaves the band and comes back has ``end_s - start_s > duration_s``.
+        """
+        idx = np.flatnonzero(self.mask)
+        return float(self.t[idx[-1]] + self.dt_s[idx[-1]]) if idx.size else None
+
+    def spans(self) -> np.ndarray:
+        """The runs of consecutive counted samples as ``(k, 2)`` ``[start, end)`` in s.
+
+        Their lengths add up to :attr:`duration_s` (to rounding); for figures.
+        """
+        edges = np.diff(np.concatenate(([0], self.mask.astype(np.int8), [0])))
+        first = np.flatnonzero(edges == 1)
+        last = np.flatnonzero(edges == -1) - 1
+        return np.column_stack((self.t[first], self.t[last] + self.dt_s[last]))
+
+
+def _flag_array(value: object, n: int, where: str) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.shape != (n,):
+        raise InputError(f"{where}: expected shape ({n},), got shape {arr.shape}")
+    if arr.dtype != np.bool_:
+        with np.errstate(invalid="ignore"):
+            arr = np.asarray(arr, dtype=float) > 0.5
+    return arr
+
+
+def passing_phase(
+    t: object,
+    alpha_g: object,
+    eps: float = EPS_ALPHA,
+    *,
+    touching_g: object | None = None,
+    touching_r: object | None = None,
+) -> PassingPhase:
+    """The passing phase: every sample where the load is shared (seed 000 VI-4).
+
+    A sample counts when ``eps < alpha_g < 1 - eps`` and, where contact flags
+    are given, both parties touch the object: "the time during which both
+    parties are supporting the object". Samples are counted one by one, so a
+    load share that chatters across a threshold contributes exactly the
+    samples it spends inside the band, and a sample where one hand has let go
+    never counts, whatever the split says there. NaN samples count as outside.
+
+    Args:
+        t: stamps ``(n,)``, s, strictly increasing.
+        alpha_g: giver's load share ``(n,)``.
+        eps: threshold ``eps_alpha``, in ``(0, 0.5)``.
+        touching_g: the giver touches the object, ``(n,)`` bools (or 1.0/0.0
+            values, read as ``> 0.5``); ``None``: not required.
+        touching_r: likewise for the receiver.
+
+    Returns:
+        The :class:`PassingPhase` (its ``duration_s``, ``start_s``, ``end_s``).
+
+    Raises:
+        ConfigError: ``eps`` outside ``(0, 0.5)``.
+        InputError: arrays of different lengths, stamps not strictly increasing.
+    """
+    if not 0.0 < eps < 0.5:
+        raise ConfigError(f"passing_phase: eps: expected 0 < eps < 0.5, got {eps!r}")
+    ts = np.asarray(t, dtype=float).reshape(-1)
+    a = np.asarray(alpha_g, dtype=float).reshape(-1)
+    if ts.shape != a.shape:
+        raise InputError(f"passing_phase: t has {ts.size} samples, alpha_g {a.size}")
+    dt = sample_durations(ts)
+    with np.errstate(invalid="ignore"):
+        mask = (a > eps) & (a < 1.0 - eps)
+    for name, flags in (("touching_g", touching_g), ("touching_r", touching_r)):
+        if flags is not None:
+            mask &= _flag_array(flags, ts.size, f"passing_phase: {name}")
+    return PassingPhase(t=ts, mask=mask, dt_s=dt)
 
 
 # --------------------------------------------------------------------------- ground truth
@@ -97,24 +334,36 @@ class TruthSplit:
 
     Attributes:
         t: stamps ``(n,)``, s (those of ``/truth/giver/wrench``).
-        alpha_g: giver's load share ``(n,)``; NaN where nobody supports the
-            object: neither party's force has an upward component (free fall,
-            resting elsewhere) or, where contact topics exist, neither hand
-            touches it (:func:`~handoverkit.mechanics.split_wrench_pair` gives
-            0.5 each there by convention).
-        alpha_r: receiver's load share ``(n,)``; NaN where ``alpha_g`` is.
+        alpha_g: giver's load share ``(n,)``: 0 where the giver does not touch
+            the object; NaN where nobody supports it (neither party's force
+            has an upward component, as in free fall or resting elsewhere, or
+            neither hand touches it).
+        alpha_r: receiver's load share ``(n,)``: 0 where the receiver does not
+            touch; NaN where ``alpha_g`` is.
         u_int: the giver's internal wrench ``u_int,g`` ``(n, 6)``, N and N m
             (equal and opposite to the receiver's when eq. 1 balances); NaN
             where ``alpha_g`` is.
+        touching_g: the giver's hand touches the object, ``(n,)`` bools
+            (``/truth/giver/contact > 0.5``; without that topic, a nonzero
+            giver wrench).
+        touching_r: likewise for the receiver, ``(n,)``.
     """
 
-    t: np.ndarray
-    alpha_g: np.ndarray
-    alpha_r: np.ndarray
-    u_int: np.ndarray
+    t: np.ndarray  # s, (n,)
+    alpha_g: np.ndarray  # -, (n,)
+    alpha_r: np.ndarray  # -, (n,)
+    u_int: np.ndarray  # N, N m; (n, 6)
+    touching_g: np.ndarray  # bool, (n,)
+    touching_r: np.ndarray  # bool, (n,)
+
+    def passing_phase(self, eps: float = EPS_ALPHA) -> PassingPhase:
+        """:func:`passing_phase` of ``alpha_g`` with both contact flags required."""
+        return passing_phase(
+            self.t, self.alpha_g, eps, touching_g=self.touching_g, touching_r=self.touching_r
+        )
 
 
-def object_from_meta(meta: dict[str, Any]) -> RigidObject | None:
+def object_from_meta(meta: Mapping[str, Any]) -> RigidObject | None:
     """The scored object from ``meta`` (``object_mass_kg``, ``object_inertia_com``).
 
     Returns ``None`` when the mass is absent. Without an inertia a tiny
@@ -147,7 +396,7 @@ def _on_grid(trial: Trial, topic: str, t: np.ndarray, *, hold: bool = False) -> 
     s = trial.series(topic)
     if len(s) == 0 or isinstance(s.values, list):
         return None
-    v = np.asarray(s.values, dtype=float)
+    v = np.asarray(s.values, dtype=float).reshape(len(s.t), -1)
     if s.t.shape == t.shape and np.array_equal(s.t, t):
         return v
     if hold:
@@ -156,26 +405,55 @@ def _on_grid(trial: Trial, topic: str, t: np.ndarray, *, hold: bool = False) -> 
     return np.column_stack([np.interp(t, s.t, v[:, j]) for j in range(v.shape[1])])
 
 
+def _wrench_rows(trial: Trial, topic: str, t: np.ndarray) -> np.ndarray | None:
+    u = _on_grid(trial, topic, t)
+    if u is not None and u.shape[1] != 6:
+        raise InputError(
+            f"truth_split_series: {topic}: expected 6 values per sample [f; tau], got {u.shape[1]}"
+        )
+    return u
+
+
+def _touching(trial: Trial, role: str, t: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``/truth/<role>/contact > 0.5`` on ``t``; without it, a wrench that is not exactly 0."""
+    c = _on_grid(trial, f"/truth/{role}/contact", t, hold=True)
+    if c is not None:
+        return np.asarray(c[:, 0] > 0.5)
+    return np.asarray(~np.all(u == 0.0, axis=1))  # a NaN wrench counts as touching: NaN shows
+
+
 def truth_split_series(trial: Trial, obj: RigidObject | None = None) -> TruthSplit | None:
-    """Ground-truth load shares and internal wrench at every tick.
+    """Ground-truth load shares, internal wrench and contacts at every tick (eq. 2-7).
 
     Uses ``/truth/giver/wrench``, ``/truth/receiver/wrench`` (wrenches on the
-    object about its CoM, world frame), ``/truth/object/accel``,
+    object about its CoM, world frame), ``/truth/giver/contact`` and
+    ``/truth/receiver/contact`` (1.0/0.0 per tick), ``/truth/object/accel``,
     ``/truth/object/twist`` and ``/truth/object/pose`` (missing motion topics
-    count as an object at rest), and the object from ``obj`` or the meta.
+    count as an object at rest; a missing receiver wrench as zero; a missing
+    contact topic as "touching while its wrench is nonzero"), and the object
+    from ``obj`` or the meta. The split is
+    :func:`~handoverkit.mechanics.split_wrench_pair_series` with the contact
+    flags, so a party that does not touch the object has ``alpha = 0`` and no
+    motion share.
 
     Returns:
-        The :class:`TruthSplit`, or ``None`` when the giver's wrench or the
-        object's mass is missing.
+        The :class:`TruthSplit`, or ``None`` when the giver's wrench (or every
+        sample of it) or the object's mass is missing.
+
+    Raises:
+        InputError: a wrench topic without 6 values per sample.
     """
     obj = obj if obj is not None else object_from_meta(trial.meta)
     if obj is None or "/truth/giver/wrench" not in trial:
         return None
-    s_g = trial.series("/truth/giver/wrench")
-    t = s_g.t
+    t = np.asarray(trial.series("/truth/giver/wrench").t, dtype=float)
     n = len(t)
-    u_g = np.asarray(s_g.values, dtype=float)
-    u_r = _on_grid(trial, "/truth/receiver/wrench", t)
+    if n == 0:
+        return None
+    u_g = _wrench_rows(trial, "/truth/giver/wrench", t)
+    if u_g is None:  # a text topic
+        return None
+    u_r = _wrench_rows(trial, "/truth/receiver/wrench", t)
     u_r = np.zeros((n, 6)) if u_r is None else u_r
     accel = _on_grid(trial, "/truth/object/accel", t)
     accel = np.zeros((n, 6)) if accel is None else accel
@@ -184,28 +462,23 @@ def truth_split_series(trial: Trial, obj: RigidObject | None = None) -> TruthSpl
     pose = _on_grid(trial, "/truth/object/pose", t)
     R = None if pose is None else matrix_from_quat(quat_normalize(pose[:, 3:7]))
     g_o = gravity_wrench(obj)
-    alpha_g = np.empty(n)
-    alpha_r = np.empty(n)
-    u_int = np.empty((n, 6))
-    for i in range(n):
-        u_mot = motion_wrench(obj, accel[i], omega[i], None if R is None else R[i])
-        sg, sr = split_wrench_pair(u_g[i], u_r[i], u_mot, g_o)
-        alpha_g[i] = sg.alpha
-        alpha_r[i] = sr.alpha
-        u_int[i] = sg.u_int
+    u_mot = motion_wrench_series(obj, accel, omega, R)
+    touch_g = _touching(trial, "giver", t, u_g)
+    touch_r = _touching(trial, "receiver", t, u_r)
+    sg, sr = split_wrench_pair_series(u_g, u_r, u_mot, g_o, touching_g=touch_g, touching_r=touch_r)
     # Nobody supports the object: neither party pushes it up (free fall, or it
-    # rests on something else), or neither hand touches it. The split then
-    # hands out 0.5 each by convention; a load share is undefined.
+    # rests on something else), or neither hand touches it. A load share is
+    # undefined there.
     up = g_o[:3] / np.linalg.norm(g_o[:3])
     tiny = 1e-6 * float(np.linalg.norm(g_o[:3]))
     unsupported = (u_g[:, :3] @ up <= tiny) & (u_r[:, :3] @ up <= tiny)
-    c_g, c_r = [_on_grid(trial, f"/truth/{r}/contact", t, hold=True) for r in ("giver", "receiver")]
-    if c_g is not None and c_r is not None:
-        unsupported |= (c_g[:, 0] <= 0.5) & (c_r[:, 0] <= 0.5)
-    alpha_g[unsupported] = np.nan
-    alpha_r[unsupported] = np.nan
-    u_int[unsupported] = np.nan
-    return TruthSplit(t=t, alpha_g=alpha_g, alpha_r=alpha_r, u_int=u_int)
+    unsupported |= ~touch_g & ~touch_r
+    alpha_g = np.where(unsupported, np.nan, sg.alpha)
+    alpha_r = np.where(unsupported, np.nan, sr.alpha)
+    u_int = np.where(unsupported[:, None], np.nan, sg.u_int)
+    return TruthSplit(
+        t=t, alpha_g=alpha_g, alpha_r=alpha_r, u_int=u_int, touching_g=touch_g, touching_r=touch_r
+    )
 
 
 def load_share_series(
@@ -230,90 +503,51 @@ def internal_wrench_series(
     return None if split is None else (split.t, split.u_int)
 
 
-def robot_role_of(meta: dict[str, Any]) -> str | None:
-    """``meta["robot_role"]`` as ``"giver"``/``"receiver"`` (a :class:`Role` too), else ``None``."""
-    role = meta.get("robot_role")
-    role = getattr(role, "value", role)
-    return role if role in ("giver", "receiver") else None
+# --------------------------------------------------------------------------- sensed
+
+
+def _alpha_hat(trial: Trial, role: str) -> tuple[np.ndarray, np.ndarray] | None:
+    topic = f"/{role}/signal/{SIGNAL_ALPHA_HAT}"
+    if topic not in trial or len(trial.series(topic)) == 0:
+        return None
+    return trial.scalar(topic)
+
+
+def _sensed(trial: Trial) -> tuple[str, np.ndarray, np.ndarray] | None:
+    """``(role, t, alpha_g_hat)`` of the first robot role with an ``alpha_hat`` signal."""
+    for role in robot_roles(trial.meta):
+        series = _alpha_hat(trial, role)
+        if series is not None:
+            t, a = series
+            return role, t, (a if role == "giver" else 1.0 - a)
+    return None
+
+
+def sensed_role(trial: Trial) -> str | None:
+    """The robot whose own load-share estimate the ``..._sensed`` metrics use, or ``None``.
+
+    The giver if it is a robot that recorded ``/giver/signal/alpha_hat``, else
+    the receiver if it is a robot that recorded ``/receiver/signal/alpha_hat``.
+
+    Raises:
+        InputError: a malformed ``meta["parties"]``.
+    """
+    sensed = _sensed(trial)
+    return None if sensed is None else sensed[0]
 
 
 def sensed_load_share_series(trial: Trial) -> tuple[np.ndarray, np.ndarray] | None:
-    """The robot's estimated *giver* load share: ``(t, alpha_g_hat)``, or ``None``.
+    """A robot's estimated *giver* load share: ``(t (n,), alpha_g_hat (n,))``, or ``None``.
 
-    Reads ``/<robot_role>/signal/alpha_hat``, the robot's estimate of its own
-    share; a receiver robot's ``alpha_r_hat`` becomes ``1 - alpha_r_hat``.
-    """
-    role = robot_role_of(trial.meta)
-    topic = f"/{role}/signal/{SIGNAL_ALPHA_HAT}"
-    if role is None or topic not in trial or len(trial.series(topic)) == 0:
-        return None
-    t, a = trial.scalar(topic)
-    return (t, a) if role == "giver" else (t, 1.0 - a)
-
-
-# --------------------------------------------------------------------------- passing phase
-
-
-def passing_interval(
-    t: np.ndarray, alpha_g: np.ndarray, eps: float = EPS_ALPHA
-) -> tuple[float, float] | None:
-    """The passing phase: the final transfer of the load through the band.
-
-    The band is ``eps < alpha_g < 1 - eps`` (seed 000 VI-4). The phase ends at
-    the last exit from the band and starts at the last exit from the top
-    (``alpha_g >= 1 - eps``) before that, so a load share that chatters
-    across a threshold (sensor noise, a brief regrasp) still counts as one
-    passing phase, while an early transient (the grasp settling at the start
-    of a trial, a partner who touched and let go again) does not stretch it.
-    If ``alpha_g`` never was at the top before, the phase starts at the first
-    entry. Each end is placed where the straight line between the last sample
-    outside and the first sample inside crosses the threshold, so a linear
-    ramp gives its exact duration; an end at the first/last sample, or next to
-    a NaN, is that sample's time. NaN samples count as outside the band.
-
-    Args:
-        t: stamps ``(n,)``, s, increasing.
-        alpha_g: giver's load share ``(n,)``.
-        eps: threshold ``eps_alpha``, in ``(0, 0.5)``.
-
-    Returns:
-        ``(t_start, t_end)`` in s, or ``None`` when no sample is in the band.
+    Reads ``/<role>/signal/alpha_hat`` of :func:`sensed_role`, the robot's
+    estimate of its own share: a giver robot's is ``alpha_g`` itself, a
+    receiver robot's ``alpha_r_hat`` becomes ``1 - alpha_r_hat``.
 
     Raises:
-        ConfigError: ``eps`` outside ``(0, 0.5)``.
-        InputError: ``t`` and ``alpha_g`` differ in length.
+        InputError: a malformed ``meta["parties"]``.
     """
-    if not 0.0 < eps < 0.5:
-        raise ConfigError(f"passing_interval: eps: expected 0 < eps < 0.5, got {eps!r}")
-    t = np.asarray(t, dtype=float).reshape(-1)
-    a = np.asarray(alpha_g, dtype=float).reshape(-1)
-    if t.shape != a.shape:
-        raise InputError(f"passing_interval: t has {t.size} samples, alpha_g {a.size}")
-    with np.errstate(invalid="ignore"):
-        inside = (a > eps) & (a < 1.0 - eps)
-    idx = np.flatnonzero(inside)
-    if idx.size == 0:
-        return None
-    last = idx[-1]
-    with np.errstate(invalid="ignore"):
-        top = np.flatnonzero(a[:last] >= 1.0 - eps)
-    first = idx[0] if top.size == 0 else idx[idx > top[-1]][0]
-    return _crossing(t, a, first, first - 1, eps), _crossing(t, a, last, last + 1, eps)
-
-
-def _crossing(t: np.ndarray, a: np.ndarray, i_in: int, i_out: int, eps: float) -> float:
-    """Time where the line from sample ``i_in`` (inside) to ``i_out`` (outside) leaves the band."""
-    if i_out < 0 or i_out >= t.size or not np.isfinite(a[i_out]):
-        return float(t[i_in])
-    thr = 1.0 - eps if a[i_out] >= 1.0 - eps else eps
-    frac = (thr - a[i_in]) / (a[i_out] - a[i_in])
-    return float(t[i_in] + frac * (t[i_out] - t[i_in]))
-
-
-def _in_window(t: np.ndarray, window: tuple[float, float] | None) -> np.ndarray:
-    if window is None:
-        return np.zeros(t.shape, dtype=bool)
-    return (t >= window[0]) & (t <= window[1])
+    sensed = _sensed(trial)
+    return None if sensed is None else (sensed[1], sensed[2])
 
 
 # --------------------------------------------------------------------------- events
@@ -368,12 +602,13 @@ def _drop_time(trial: Trial, drop_fall_m: float) -> float | None:
     return min(found) if found else None
 
 
-def _holds_alone_at_end(trial: Trial) -> bool | None:
-    rec = _flag(trial, "/truth/receiver/contact")
+def _end_holders(trial: Trial) -> tuple[bool, bool] | None:
+    """``(giver touches, receiver touches)`` at the last sample; ``None`` without the topics."""
     giv = _flag(trial, "/truth/giver/contact")
+    rec = _flag(trial, "/truth/receiver/contact")
     if rec is None or giv is None:
         return None
-    return bool(rec[1][-1]) and not bool(giv[1][-1])
+    return bool(giv[1][-1]), bool(rec[1][-1])
 
 
 def _failure(trial: Trial, drop_fall_m: float) -> str | None:
@@ -385,10 +620,13 @@ def _failure(trial: Trial, drop_fall_m: float) -> str | None:
     ]
     if events:
         return min(events, key=lambda e: e[0])[1]  # earliest; a tie goes to "drop"
-    alone = _holds_alone_at_end(trial)
-    if alone is None:  # no contact topics: trust the world loop's reason, if it gave one
+    holders = _end_holders(trial)
+    if holders is None:  # no contact topics: trust the world loop's reason, if it gave one
         return None if trial.meta.get("end_reason") not in (None, "timeout") else "timeout"
-    return None if alone else "timeout"
+    giver_holds, receiver_holds = holders
+    if receiver_holds:
+        return "stalemate" if giver_holds else None
+    return "timeout"
 
 
 # --------------------------------------------------------------------------- metrics
@@ -423,18 +661,24 @@ def _sim_time(trial: Trial) -> float | None:
     return float(max(ends) - min(starts)) if starts else None
 
 
-def _motion_start(trial: Trial, role: str | None, speed_eps: float) -> float | None:
-    topic = f"/{role}/ee/twist"
-    if role is None or topic not in trial or len(trial.series(topic)) == 0:
-        return None
-    s = trial.series(topic)
-    speed = np.linalg.norm(np.asarray(s.values, dtype=float)[:, :3], axis=1)
-    return _first_time(s.t, speed > speed_eps)
+def _motion_start(trial: Trial, roles: tuple[str, ...], speed_eps: float) -> float | None:
+    """Earliest sample at which any of ``roles`` moves faster than ``speed_eps``."""
+    starts = []
+    for role in roles:
+        topic = f"/{role}/ee/twist"
+        if topic not in trial or len(trial.series(topic)) == 0:
+            continue
+        s = trial.series(topic)
+        speed = np.linalg.norm(np.asarray(s.values, dtype=float)[:, :3], axis=1)
+        start = _first_time(s.t, speed > speed_eps)
+        if start is not None:
+            starts.append(start)
+    return min(starts) if starts else None
 
 
-def _peak_wrist_force(trial: Trial, role: str | None, tare_window_s: float) -> float | None:
+def _peak_wrist_force(trial: Trial, role: str, tare_window_s: float) -> float | None:
     topic = f"/{role}/ft/wrench"
-    if role is None or topic not in trial or len(trial.series(topic)) == 0:
+    if topic not in trial or len(trial.series(topic)) == 0:
         return None
     s = trial.series(topic)
     f = np.asarray(s.values, dtype=float)[:, :3]
@@ -444,6 +688,14 @@ def _peak_wrist_force(trial: Trial, role: str | None, tare_window_s: float) -> f
     tare_rows = good[s.t[good] <= s.t[good[0]] + tare_window_s]
     tare = f[tare_rows].mean(axis=0)
     return float(np.linalg.norm(f[good] - tare, axis=1).max())
+
+
+def _peak_wrist_force_of(
+    trial: Trial, roles: tuple[str, ...], tare_window_s: float
+) -> float | None:
+    peaks = [_peak_wrist_force(trial, role, tare_window_s) for role in roles]
+    found = [p for p in peaks if p is not None]
+    return max(found) if found else None
 
 
 def _slip_mm(trial: Trial, t_release: float | None) -> float | None:
@@ -457,25 +709,40 @@ def _slip_mm(trial: Trial, t_release: float | None) -> float | None:
     return float(d.max() * 1000.0) if d.size else None
 
 
-def _step_stats(trial: Trial, role: str | None) -> tuple[float | None, float | None]:
-    topic = f"/{role}/step_us"
-    if role is None or topic not in trial:
-        return None, None
-    v = _finite(trial.values(topic))
+def _step_stats(trial: Trial, roles: tuple[str, ...]) -> tuple[float | None, float | None]:
+    """Median and 99th percentile of all robot roles' ``step_us`` samples, pooled."""
+    samples = [_finite(trial.values(f"/{r}/step_us")) for r in roles if f"/{r}/step_us" in trial]
+    v = np.concatenate(samples) if samples else np.zeros(0)
     if v.size == 0:
         return None, None
     return float(np.median(v)), float(np.percentile(v, 99.0))
 
 
-def _sensed_internal(
-    trial: Trial, role: str | None, window: tuple[float, float] | None
-) -> tuple[float | None, float | None]:
-    topic = f"/{role}/signal/{SIGNAL_F_INT_HAT}"
-    if role is None or window is None or topic not in trial or len(trial.series(topic)) == 0:
-        return None, None
-    t, f = trial.scalar(topic)
-    v = _finite(f[_in_window(t, window)])
+def _mean_max(values: np.ndarray) -> tuple[float | None, float | None]:
+    v = _finite(values)
     return (float(v.mean()), float(v.max())) if v.size else (None, None)
+
+
+def _sensed_internal(
+    trial: Trial, role: str | None, phase: PassingPhase | None
+) -> tuple[float | None, float | None]:
+    """Mean and max of ``/<role>/signal/f_int_hat`` over the samples of the sensed phase.
+
+    An ``f_int_hat`` sample counts when its stamp falls in a counted sample of
+    ``phase`` (``[t_i, t_i + dt_i)``), so the two signals may have their own
+    stamps.
+    """
+    topic = f"/{role}/signal/{SIGNAL_F_INT_HAT}"
+    if role is None or phase is None or topic not in trial or len(trial.series(topic)) == 0:
+        return None, None
+    if phase.t.size == 0:
+        return None, None
+    t_f, f = trial.scalar(topic)
+    idx = np.searchsorted(phase.t, t_f, side="right") - 1
+    known = idx >= 0  # stamps before the estimate's first one are in no sample
+    idx = np.maximum(idx, 0)
+    inside = known & phase.mask[idx] & (t_f < phase.t[idx] + phase.dt_s[idx])
+    return _mean_max(f[inside])
 
 
 def compute_metrics(
@@ -487,49 +754,71 @@ def compute_metrics(
     drop_fall_m: float = 0.25,
     tare_window_s: float = 0.05,
 ) -> dict[str, Any]:
-    """All named metrics of one trial (issue 3 section 7), JSON-ready.
+    """All named metrics of one trial (seed 000 VI-4; issue 3 section 7, issue 7), JSON-ready.
 
     Definitions (``t`` in s of simulation time; "contact" is
-    ``/truth/<role>/contact > 0.5``):
+    ``/truth/<role>/contact > 0.5``; "robot roles" are those
+    :func:`robot_roles` finds in the meta):
 
     - ``failure``: the earliest of these events, or ``None``:
       ``"drop"`` when the object touches anything but the two hands
       (``/truth/ground/contact``), or when nobody touches it and its CoM is
       more than ``drop_fall_m`` below its height at the last sample somebody
       did; ``"collision"`` when ``/truth/collision`` is set. A tie goes to
-      ``"drop"``. Without either event, ``"timeout"`` when at the last sample
-      the receiver does not hold the object alone (receiver in contact, giver
-      not); if the contact topics are missing, unless ``meta["end_reason"]``
+      ``"drop"``. Without either event, the contacts at the last sample
+      decide: the receiver alone is a success; both hands on the object is
+      ``"stalemate"`` (time ran out in a tug of war); the receiver not in
+      contact is ``"timeout"`` (it never took hold, or let go again). If the
+      contact topics are missing: ``"timeout"`` unless ``meta["end_reason"]``
       is present and not ``"timeout"`` (no evidence of success is a
       ``"timeout"``). ``success`` is ``failure is None``.
-    - ``passing_time_s``: duration of :func:`passing_interval` of the
-      ground-truth ``alpha_g`` (:func:`load_share_series`); ``None`` when
-      ``alpha_g`` never enters the band. ``passing_time_sensed_s``: the same
-      on :func:`sensed_load_share_series`.
+    - ``passing_time_s``: the passing phase of seed 000 VI-4, "the time
+      during which both parties are supporting the object": the total
+      duration (count x sample period) of the samples where the ground-truth
+      ``alpha_g`` (eq. 6-7, :func:`truth_split_series`) is inside ``eps_alpha
+      < alpha_g < 1 - eps_alpha`` **and** both hands touch the object
+      (:func:`passing_phase`); a hand that has let go, or touches without
+      force, carries no share, so ``alpha_g`` is 0 or 1 there and outside the
+      band. ``passing_start_s``: the first such sample;
+      ``passing_end_s``: the end of the last one (its stamp plus one period),
+      so ``passing_end_s - passing_start_s >= passing_time_s``, equal when the
+      phase is unbroken. All three are ``None`` when no sample counts. By
+      construction ``passing_start_s >= receiver_grasp_time_s`` and
+      ``passing_end_s <= giver_release_time_s``.
+    - ``passing_time_sensed_s``: the same count on the robot's own estimate
+      (:func:`sensed_load_share_series`: the giver robot's ``alpha_hat``, or
+      ``1 - alpha_hat`` of a receiver robot), **from the estimate alone**: the
+      robot does not sense its partner's contact, so every sample with the
+      estimate in the band counts, including transients of the estimate
+      while the robot carries the object alone (an accelerating arm, a
+      bumped hand). ``None`` without an estimate or with no sample in the band.
     - ``internal_force_mean_N`` / ``_max_N``, ``internal_torque_mean_Nm``:
-      mean and max over the ground-truth passing phase of ``|f_int|`` and mean
-      of ``|tau_int|``, the giver's internal wrench of eq. 2 (which equals the
-      receiver's in norm when the two are the only support); ``None``
-      without a passing phase. ``..._sensed_N``: mean and max of
-      ``/<robot_role>/signal/f_int_hat`` over the sensed passing phase.
+      mean and max of ``|f_int|`` and mean of ``|tau_int|`` over exactly the
+      samples of the ground-truth passing phase, the giver's internal wrench
+      of eq. 2 (which equals the receiver's in norm when the two are the only
+      support); ``None`` without a passing phase. ``..._sensed_N``: mean and
+      max of ``/<role>/signal/f_int_hat`` of the same robot over the samples
+      of the sensed passing phase.
     - ``receiver_grasp_time_s``: first sample with the receiver in contact
       and carrying ``alpha_r > eps_alpha`` (ground truth).
     - ``giver_release_time_s``: first sample after the giver's last contact
       sample; ``None`` if the giver never touched the object or still touches
       it at the end.
-    - ``total_time_s``: from the start of the robot's motion (first sample
-      with ``|v|`` of ``/<robot_role>/ee/twist`` above ``motion_speed_eps``)
-      to ``giver_release_time_s``.
-    - ``peak_wrist_force_N``: max of ``|f - f_0|`` over the trial, ``f`` the
-      robot's raw F/T force ``/<robot_role>/ft/wrench`` and ``f_0`` its mean
-      over the first ``tare_window_s`` (the tare, taken in the sensor frame:
-      once the wrist turns, the held weight's change of direction counts).
+    - ``total_time_s``: from the start of the first robot's motion (first
+      sample with ``|v|`` of ``/<role>/ee/twist`` above ``motion_speed_eps``;
+      with no robot, h2h, of either party) to ``giver_release_time_s``.
+    - ``peak_wrist_force_N``: max of ``|f - f_0|`` over the trial and over the
+      robot roles, ``f`` the robot's raw F/T force ``/<role>/ft/wrench`` and
+      ``f_0`` its mean over the first ``tare_window_s`` (the tare, taken in
+      the sensor frame: once the wrist turns, the held weight's change of
+      direction counts). ``None`` with no robot.
     - ``object_slip_mm``: max over samples before ``giver_release_time_s``
       (all samples if the giver never lets go) of the displacement of
       ``/truth/giver/object_in_hand`` from its first sample, mm.
     - ``sim_time_s``: span of all recorded stamps; ``wall_time_s`` from meta;
       ``real_time_factor = sim_time_s / wall_time_s``.
-    - ``controller_step_us_median`` / ``_p99``: of ``/<robot_role>/step_us``.
+    - ``controller_step_us_median`` / ``_p99``: of all robot roles'
+      ``/<role>/step_us`` samples together; ``None`` with no robot.
     - ``compiled_kernels``: whether the world ran numba kernels by default
       (:mod:`handoverkit.jit`), from meta; timings depend on it.
     - ``seed``, ``scenario``, ``controller``, ``object``: copied from meta.
@@ -548,6 +837,8 @@ def compute_metrics(
 
     Raises:
         ConfigError: a parameter out of range.
+        InputError: a malformed ``meta["parties"]``, a wrench topic without 6
+            values per sample, or stamps that do not increase.
     """
     if not 0.0 < eps_alpha < 0.5:
         raise ConfigError(f"compute_metrics: eps_alpha: expected 0 < eps < 0.5, got {eps_alpha!r}")
@@ -561,41 +852,33 @@ def compute_metrics(
                 f"compute_metrics: {name}: expected a finite value >= 0, got {value!r}"
             )
     meta = trial.meta
-    role = robot_role_of(meta)
+    kinds = party_kinds(meta)
+    robots = robot_roles(meta)
 
     split = truth_split_series(trial, obj)
-    window = None if split is None else passing_interval(split.t, split.alpha_g, eps_alpha)
-    sensed = sensed_load_share_series(trial)
-    window_sensed = None if sensed is None else passing_interval(*sensed, eps_alpha)
+    phase = None if split is None else split.passing_phase(eps_alpha)
+    sensed = _sensed(trial)
+    phase_sensed = None if sensed is None else passing_phase(sensed[1], sensed[2], eps_alpha)
 
     f_mean = f_max = tau_mean = None
     grasp_time = None
-    if split is not None:
-        mask = _in_window(split.t, window)
-        if np.any(mask):
-            f_int = _finite(np.linalg.norm(split.u_int[mask, :3], axis=1))
-            tau_int = _finite(np.linalg.norm(split.u_int[mask, 3:], axis=1))
-            f_mean = f_int.mean() if f_int.size else None
-            f_max = f_int.max() if f_int.size else None
-            tau_mean = tau_int.mean() if tau_int.size else None
-        holding = np.nan_to_num(split.alpha_r, nan=0.0) > eps_alpha
-        contact = _on_grid(trial, "/truth/receiver/contact", split.t, hold=True)
-        if contact is not None:
-            holding &= contact[:, 0] > 0.5
+    if split is not None and phase is not None:
+        rows = split.u_int[phase.mask]
+        f_mean, f_max = _mean_max(np.linalg.norm(rows[:, :3], axis=1))
+        tau_mean = _mean_max(np.linalg.norm(rows[:, 3:], axis=1))[0]
+        holding = (np.nan_to_num(split.alpha_r, nan=0.0) > eps_alpha) & split.touching_r
         grasp_time = _first_time(split.t, holding)
-    f_mean_s, f_max_s = _sensed_internal(trial, role, window_sensed)
+    f_mean_s, f_max_s = _sensed_internal(trial, None if sensed is None else sensed[0], phase_sensed)
 
     t_release = _release_time(trial)
-    t_motion = _motion_start(trial, role, motion_speed_eps)
+    movers = robots if robots else tuple(kinds)  # h2h: either person's motion
+    t_motion = _motion_start(trial, movers, motion_speed_eps)
     failure = _failure(trial, drop_fall_m)
     sim_time = _sim_time(trial)
     wall = meta.get("wall_time_s")
     wall = float(wall) if isinstance(wall, int | float) else None
     rtf = sim_time / wall if sim_time is not None and wall else None
-    step_med, step_p99 = _step_stats(trial, role)
-
-    def duration(w: tuple[float, float] | None) -> float | None:
-        return None if w is None else w[1] - w[0]
+    step_med, step_p99 = _step_stats(trial, robots)
 
     out = {
         "seed": meta.get("seed"),
@@ -607,14 +890,16 @@ def compute_metrics(
         "total_time_s": (
             t_release - t_motion if t_release is not None and t_motion is not None else None
         ),
-        "passing_time_s": duration(window),
-        "passing_time_sensed_s": duration(window_sensed),
+        "passing_time_s": None if phase is None else phase.duration_s,
+        "passing_start_s": None if phase is None else phase.start_s,
+        "passing_end_s": None if phase is None else phase.end_s,
+        "passing_time_sensed_s": None if phase_sensed is None else phase_sensed.duration_s,
         "internal_force_mean_N": f_mean,
         "internal_force_max_N": f_max,
         "internal_torque_mean_Nm": tau_mean,
         "internal_force_mean_sensed_N": f_mean_s,
         "internal_force_max_sensed_N": f_max_s,
-        "peak_wrist_force_N": _peak_wrist_force(trial, role, tare_window_s),
+        "peak_wrist_force_N": _peak_wrist_force_of(trial, robots, tare_window_s),
         "object_slip_mm": _slip_mm(trial, t_release),
         "receiver_grasp_time_s": grasp_time,
         "giver_release_time_s": t_release,
@@ -632,13 +917,22 @@ __all__ = [
     "EPS_ALPHA",
     "FAILURES",
     "METRIC_KEYS",
+    "PARTY_KINDS",
+    "ROLES",
+    "SIGNAL_ALPHA_HAT",
+    "SIGNAL_F_INT_HAT",
+    "PassingPhase",
     "TruthSplit",
     "compute_metrics",
     "internal_wrench_series",
     "load_share_series",
     "object_from_meta",
-    "passing_interval",
+    "party_kinds",
+    "passing_phase",
     "robot_role_of",
+    "robot_roles",
+    "sample_durations",
     "sensed_load_share_series",
+    "sensed_role",
     "truth_split_series",
 ]

@@ -3,10 +3,14 @@
 :func:`plot_timeline` stacks four panels over a shared time axis: the giver's
 load share ``alpha_g`` (ground truth, and the robot's estimate dashed), the
 internal force norm ``|f_int|`` (eq. 2), the end-effector speed of both
-parties, and their grip forces (sensed solid, commanded dashed), with the
-passing phase (``eps < alpha_g < 1 - eps``, seed 000 VI-4) shaded in every
-panel. Topics that a trial lacks are left out of their panel (a panel with no
-data says so), never faked.
+parties, and their grip forces (sensed solid, commanded dashed). The passing
+phase of seed 000 VI-4 is shaded in every panel exactly as
+:func:`~handoverkit.metrics.compute_metrics` counts it: each sample with
+``eps < alpha_g < 1 - eps`` while both hands touch the object is a grey strip
+one sample period wide, so the shaded width is ``passing_time_s`` and a load
+share that chatters across the band shows as several strips. Topics that a
+trial lacks are left out of their panel (a panel with no data says so), never
+faked. :func:`timeline_figure` returns the same figure unsaved.
 
 Figures are drawn on a bare :class:`matplotlib.figure.Figure` with the Agg
 canvas (no pyplot state, no display needed) and written atomically.
@@ -19,7 +23,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 
 from handoverkit.errors import ConfigError
@@ -27,23 +33,42 @@ from handoverkit.mechanics import RigidObject
 from handoverkit.metrics import (
     EPS_ALPHA,
     SIGNAL_F_INT_HAT,
-    passing_interval,
-    robot_role_of,
+    party_kinds,
+    passing_phase,
     sensed_load_share_series,
+    sensed_role,
     truth_split_series,
 )
 from handoverkit.recording import atomic_write
 from handoverkit.trial import Trial
 
 _ROLE_COLORS = {"giver": "#1f77b4", "receiver": "#d62728"}
-_SHADE = {"color": "0.85", "alpha": 0.6, "lw": 0}
+_SHADE_COLOR, _SHADE_ALPHA = "0.85", 0.6  # the passing-phase strips: light grey
+PASSING_GID = "passing-phase"
+"""``gid`` of the shaded passing-phase strips in every panel (one collection per panel)."""
 
 
-def _role_label(role: str, robot_role: str | None) -> str:
-    if robot_role in ("giver", "receiver"):
-        who = "robot" if role == robot_role else "partner"
-        return f"{role} ({who})"
-    return role
+def _role_label(role: str, kinds: dict[str, str]) -> str:
+    kind = kinds.get(role)
+    return f"{role} ({kind})" if kind else role
+
+
+def _shade_spans(ax: Axes, spans: np.ndarray, label: str | None) -> None:
+    """Grey strips over the full height of ``ax`` for each ``[start, end)`` row of ``spans``."""
+    if len(spans) == 0:
+        return
+    verts = [[(a, 0.0), (a, 1.0), (b, 1.0), (b, 0.0)] for a, b in spans.tolist()]
+    strips = PolyCollection(
+        verts,
+        transform=ax.get_xaxis_transform(),
+        facecolor=_SHADE_COLOR,
+        alpha=_SHADE_ALPHA,
+        linewidth=0,
+        label=label,
+        zorder=0,
+    )
+    strips.set_gid(PASSING_GID)
+    ax.add_collection(strips, autolim=False)
 
 
 def _scalar(trial: Trial, topic: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -78,7 +103,13 @@ def _title(meta: dict[str, Any], metrics: dict[str, Any] | None) -> str:
         elif metrics.get("success") is not None:
             bits.append("success" if metrics["success"] else "failed")
         if metrics.get("passing_time_s") is not None:
-            bits.append(f"passing {metrics['passing_time_s']:.3f} s")
+            span = ""
+            if (
+                metrics.get("passing_start_s") is not None
+                and metrics.get("passing_end_s") is not None
+            ):
+                span = f" within {metrics['passing_start_s']:.3f}-{metrics['passing_end_s']:.3f} s"
+            bits.append(f"passing {metrics['passing_time_s']:.3f} s{span}")
         if metrics.get("internal_force_mean_N") is not None:
             bits.append(f"mean |f_int| {metrics['internal_force_mean_N']:.2f} N")
         if bits:
@@ -99,51 +130,54 @@ def _no_data(ax: Any, what: str) -> None:
     )
 
 
-def plot_timeline(
+def timeline_figure(
     trial: Trial,
-    path: str | os.PathLike[str],
     metrics: dict[str, Any] | None = None,
     *,
     eps_alpha: float = EPS_ALPHA,
     obj: RigidObject | None = None,
     dpi: int = 150,
-) -> Path:
-    """Write the handover timeline of ``trial`` as a PNG (like seed 000 Fig. 10).
+) -> Figure:
+    """The handover timeline of ``trial`` (like seed 000 Fig. 10), as an unsaved figure.
+
+    The passing phase is shaded sample by sample as
+    :func:`~handoverkit.metrics.compute_metrics` counts it (``alpha_g`` in the
+    band and both hands on the object, :meth:`TruthSplit.passing_phase
+    <handoverkit.metrics.TruthSplit.passing_phase>`); the strips carry the
+    ``gid`` :data:`PASSING_GID`.
 
     Args:
         trial: the trial; optional topics that are missing are skipped.
-        path: output ``.png`` (its folder must exist); written atomically.
         metrics: :func:`~handoverkit.metrics.compute_metrics` output; when
             given, the title shows the outcome and headline figures and the
             receiver's grasp and giver's release are marked.
-        eps_alpha: passing-phase threshold used for the shading.
+        eps_alpha: passing-phase threshold used for the shading; give the one
+            the metrics were computed with.
         obj: the object for the ground-truth split; default from meta.
         dpi: resolution; 150 for reports, 300 for print.
 
     Returns:
-        The path written.
+        A 7.5 x 8 in :class:`~matplotlib.figure.Figure` with an Agg canvas.
 
     Raises:
         ConfigError: ``dpi`` not in ``[50, 600]``.
-        MissingFileError: the output folder does not exist.
+        InputError: a malformed ``meta["parties"]``.
     """
     if not (isinstance(dpi, int | np.integer) and 50 <= dpi <= 600):
         raise ConfigError(f"plot_timeline: dpi: expected an integer in [50, 600], got {dpi!r}")
     meta = trial.meta
-    robot_role = robot_role_of(meta)
+    kinds = party_kinds(meta)
     split = truth_split_series(trial, obj)
     sensed = sensed_load_share_series(trial)
-    window = None if split is None else passing_interval(split.t, split.alpha_g, eps_alpha)
+    estimator = sensed_role(trial)
+    spans = np.zeros((0, 2)) if split is None else split.passing_phase(eps_alpha).spans()
 
-    fig = Figure(figsize=(7.5, 8.0), layout="constrained")
+    fig = Figure(figsize=(7.5, 8.0), dpi=int(dpi), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(4, 1, sharex=True)
     ax_a, ax_f, ax_v, ax_g = axes
     for ax in axes:
-        if window is not None:
-            ax.axvspan(
-                window[0], window[1], **_SHADE, label="passing phase" if ax is ax_a else None
-            )
+        _shade_spans(ax, spans, "passing phase" if ax is ax_a else None)
         ax.grid(True, lw=0.4, color="0.9")
 
     # Load share.
@@ -151,7 +185,12 @@ def plot_timeline(
         ax_a.plot(split.t, split.alpha_g, color="k", lw=1.4, label=r"$\alpha_g$ (ground truth)")
     if sensed is not None:
         ax_a.plot(
-            sensed[0], sensed[1], color="C2", lw=1.2, ls="--", label=r"$\hat\alpha_g$ (robot F/T)"
+            sensed[0],
+            sensed[1],
+            color="C2",
+            lw=1.2,
+            ls="--",
+            label=rf"$\hat\alpha_g$ ({estimator} robot F/T)",
         )
     if split is None and sensed is None:
         _no_data(ax_a, "load share")
@@ -169,9 +208,7 @@ def plot_timeline(
             lw=1.2,
             label=r"$\|f_{int}\|$ (ground truth)",
         )
-    f_hat = (
-        None if robot_role is None else _scalar(trial, f"/{robot_role}/signal/{SIGNAL_F_INT_HAT}")
-    )
+    f_hat = None if estimator is None else _scalar(trial, f"/{estimator}/signal/{SIGNAL_F_INT_HAT}")
     if f_hat is not None:
         ax_f.plot(*f_hat, color="C2", lw=1.0, ls="--", label=r"$\|\hat f_{int}\|$ (robot F/T)")
     if split is None and f_hat is None:
@@ -181,7 +218,7 @@ def plot_timeline(
     # Speeds and grips.
     any_v = any_g = False
     for role, color in _ROLE_COLORS.items():
-        label = _role_label(role, robot_role)
+        label = _role_label(role, kinds)
         v = _speed(trial, role)
         if v is not None:
             ax_v.plot(*v, color=color, lw=1.2, label=label)
@@ -214,10 +251,12 @@ def plot_timeline(
                         t_event, color="0.3", lw=0.8, ls=style, label=text if ax is ax_a else None
                     )
 
-    for ax in axes:
+    # Legends where a handover leaves the panel empty: alpha_g sits at 1 before the
+    # handover (lower left is free), |f_int| at 0 (upper left); speeds and grips vary.
+    for ax, loc in zip(axes, ("lower left", "upper left", "best", "best"), strict=True):
         handles, labels = ax.get_legend_handles_labels()
         if handles:
-            ax.legend(handles, labels, loc="upper right", fontsize=7, framealpha=0.85)
+            ax.legend(handles, labels, loc=loc, fontsize=7, framealpha=0.85)
     t_all = [trial.series(tp).t for tp in trial.topics if len(trial.series(tp))]
     if t_all:
         t0 = min(float(t[0]) for t in t_all)
@@ -225,7 +264,38 @@ def plot_timeline(
         if t1 > t0:
             ax_g.set_xlim(t0, t1)
     fig.suptitle(_title(meta, metrics), fontsize=9)
+    return fig
 
+
+def plot_timeline(
+    trial: Trial,
+    path: str | os.PathLike[str],
+    metrics: dict[str, Any] | None = None,
+    *,
+    eps_alpha: float = EPS_ALPHA,
+    obj: RigidObject | None = None,
+    dpi: int = 150,
+) -> Path:
+    """Write the handover timeline of ``trial`` as a PNG (:func:`timeline_figure`).
+
+    Args:
+        trial: the trial; optional topics that are missing are skipped.
+        path: output ``.png`` (its folder must exist); written atomically.
+        metrics: :func:`~handoverkit.metrics.compute_metrics` output; when
+            given, the title shows the outcome and headline figures and the
+            receiver's grasp and giver's release are marked.
+        eps_alpha: passing-phase threshold used for the shading.
+        obj: the object for the ground-truth split; default from meta.
+        dpi: resolution; 150 for reports, 300 for print.
+
+    Returns:
+        The path written.
+
+    Raises:
+        ConfigError: ``dpi`` not in ``[50, 600]``.
+        MissingFileError: the output folder does not exist.
+    """
+    fig = timeline_figure(trial, metrics, eps_alpha=eps_alpha, obj=obj, dpi=dpi)
     with atomic_write(path) as fh:
         fig.savefig(fh, format="png", dpi=dpi)
     return Path(path)
@@ -251,16 +321,21 @@ def plot_load_share_estimate(
         f_int_true: true internal force norm ``(n,)``, N; ``f_int_hat`` the estimate.
         path: output ``.png``, written atomically.
         title: figure title.
-        eps_alpha: passing-phase threshold for the shading (seed 000 VI-4).
+        eps_alpha: passing-phase threshold for the shading (seed 000 VI-4): the
+            samples of ``alpha_true`` inside the band (a synthetic stream has no
+            contact flags).
         dpi: resolution.
+
+    Raises:
+        InputError: ``t`` and ``alpha_true`` differ in length, or ``t`` does
+            not increase.
     """
     fig = Figure(figsize=(7.0, 4.6), constrained_layout=True)
     FigureCanvasAgg(fig)
     ax_a, ax_f = fig.subplots(2, 1, sharex=True)
-    window = passing_interval(t, alpha_true, eps_alpha)
+    spans = passing_phase(t, alpha_true, eps_alpha).spans()
     for ax in (ax_a, ax_f):
-        if window is not None:
-            ax.axvspan(*window, **_SHADE, label="passing phase" if ax is ax_a else None)
+        _shade_spans(ax, spans, "passing phase" if ax is ax_a else None)
         ax.grid(True, lw=0.3)
     ax_a.plot(t, alpha_true, color="k", lw=1.4, label=r"$\alpha_g$ (truth)")
     ax_a.plot(

@@ -290,3 +290,45 @@ def test_the_warm_up_compiles_every_kernel_the_loop_calls():
         c.step(obs)
     assert c._predictor.n_samples >= 24
     assert [len(k.signatures) for k in kernels] == [1, 1, 1, 1]
+
+
+def test_moving_with_the_object_does_not_read_as_a_lost_load():
+    """Accelerating downward at 3 m/s^2 unloads the wrist like a partner taking the object.
+
+    The sensor reads the hand and the object accelerating, ``(m_h + m_o)(g - a)``.
+    Uncompensated, the estimate would fall to (6.81 m_o - 3 m_h) / (9.81 m_o) =
+    0.03 and the giver would drop the bottle. The controller differentiates its
+    own twist and the estimator removes the hand's inertial force; the
+    object's motion wrench opposes its support here, so eq. 6 clamps its
+    share to 0 and eq. 7 gives 1 - 3 / 9.81 = 0.69 (seed 000's split as written),
+    well above the 0.2 release threshold.
+    """
+    c, p, t = _calibrated_giver()
+    a_z = -3.0
+    v_z = 0.0
+    alphas = []
+    for k in range(1, 200):
+        t += 0.001
+        v_z += a_z * 0.001
+        obs = _obs(t, p, _ft(1.0) * (1.0 + a_z / 9.81))
+        obs.twist_world_ee = np.array([0.0, 0.0, v_z, 0.0, 0.0, 0.0])
+        alphas.append(c.step(obs).signals["alpha_hat"])
+    assert alphas[-1] == pytest.approx(1.0 - 3.0 / 9.81, abs=0.03)
+    assert c.phase != "release"
+
+
+def test_a_receiver_takes_the_load_before_it_pulls():
+    c = ThresholdController(_ctx(Role.RECEIVER))
+    p = np.array([0.6, 0.0, 0.95])
+    c.reset(_obs(0.0, p, _ft(0.0, in_hand=False), fn=(0.0, 0.0), width=0.11))
+    c.phase, c._t_phase, c._grip = "close", 1.0, 20.0
+    cmd = c.step(_obs(1.0, p, _ft(0.0, in_hand=False), fn=(20.0, 20.0)))
+    assert c.phase == "take" and cmd.wrench_ff[2] == pytest.approx(0.0, abs=1e-12)
+    half = c.step(_obs(1.15, p, _ft(0.0, in_hand=False), fn=(20.0, 20.0)))
+    weight = BOTTLE.mass_kg * 9.81
+    assert half.wrench_ff[2] == pytest.approx(0.5 * weight, rel=1e-9)
+    assert c._goal[2] == pytest.approx(p[2] + ThresholdParams().raise_m)
+    c.step(_obs(1.3, p, _ft(0.0, in_hand=False), fn=(20.0, 20.0)))
+    assert c.phase == "pull"
+    full = c.step(_obs(1.31, p, _ft(0.0, in_hand=False), fn=(20.0, 20.0)))
+    assert full.wrench_ff[2] == pytest.approx(weight, rel=1e-9)

@@ -15,6 +15,15 @@ handover pose is predicted from it, seed 000 V-C), its own load share from
 the wrist F/T sensor tared during the static calibration period (seed 000
 VI-2), contact from its finger-force pads. The phases are discrete by
 design: this is the switching strategy the fluid controller is compared with.
+
+Known-grasp prior (a receiver does not see the object): it assumes the object
+stands upright (object frame = world frame, as every scene starts it) and is
+held by the partner at the object's giver grasp point, i.e. that the object's
+receiver grasp point sits at ``grasp_offset_receiver - grasp_offset_giver``
+from the tracked partner hand. A tilted object is found by the final advance
+(close on finger contact, a wrist-force bump or a stall) and by the retries
+along the approach axis, not by sight; seeing the object is the visual-cue
+controller's job (seed 004).
 """
 
 from __future__ import annotations
@@ -68,6 +77,9 @@ class ThresholdParams:
             stalemate), s. 0 pulls at once, without feed-forward.
         raise_m: how far a receiver raises its hand while taking the load, m
             (the human receiver ends higher too, seed 000 Fig. 7).
+        accel_filter_s: time constant of the low pass on the differentiated
+            twist that gives the hand acceleration the load-share estimator
+            compensates (the hand's and the object's inertial force), s.
         stiffness: Cartesian stiffness ``[k_p x3, k_o x3]``, N/m and N m/rad.
     """
 
@@ -86,6 +98,7 @@ class ThresholdParams:
     ft_contact_N: float = 3.0
     carry_ramp_s: float = 0.3
     raise_m: float = 0.02
+    accel_filter_s: float = 0.01
     stiffness: tuple[float, ...] = (600.0, 600.0, 600.0, 30.0, 30.0, 30.0)
 
     def __post_init__(self) -> None:
@@ -109,6 +122,7 @@ class ThresholdParams:
             "ft_contact_N",
             "carry_ramp_s",
             "raise_m",
+            "accel_filter_s",
         ):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -144,8 +158,9 @@ class ThresholdController:
 
     Receiver phases: ``calibrate`` -> ``approach`` (to a pre-grasp pose, then
     advancing as deep as the hand allows) -> ``close`` (on finger contact, a
-    wrist-force bump, a stall or arrival) -> ``take`` (the load) -> ``pull``; a grasp that misses goes
-    ``close`` -> ``reopen`` -> ``approach`` and tries again.
+    wrist-force bump, a stall or arrival) -> ``take`` (the load) -> ``pull``;
+    a grasp that misses goes ``close`` -> ``reopen`` -> ``approach`` and tries
+    again.
 
     Before the "go" cue the arm holds its start pose; between
     the "calibrate" and "go" cues it feeds the F/T samples to the tare.
@@ -184,6 +199,11 @@ class ThresholdController:
             compiled=compiled,
         )
         self._stiffness = np.asarray(self.params.stiffness, dtype=float)
+        # The hand's acceleration from its own twist (encoders and kinematics):
+        # the estimator removes the hand's and the object's inertial force with
+        # it, so moving with the object does not read as a change of load.
+        dt = float(context.dt_s)
+        self._accel_gain = dt / (self.params.accel_filter_s + dt)
         self._weight_N = -float(obj.mass_kg) * float(GRAVITY[2])  # m_o g, N
         self._zero6 = np.zeros(6)
         self._dt_s = float(context.dt_s)
@@ -210,6 +230,8 @@ class ThresholdController:
 
     def _reset_state(self) -> None:
         self.phase = "calibrate"
+        self._twist_last: list[float] | None = None
+        self._accel_f = [0.0] * 6
         self._cal: list[np.ndarray] = []
         self._cal_q: np.ndarray | None = None
         self._t_last: float | None = None
@@ -254,14 +276,31 @@ class ThresholdController:
             self._cal.append(w.copy())
             self._cal_q = obs.q_world_ft
             self._t_last = obs.t_s
+        accel = self._hand_acceleration(obs.twist_world_ee)
         if self._calibrated:
-            est = self._estimator.update(obs.t_s, w, obs.q_world_ft)
+            est = self._estimator.update(obs.t_s, w, obs.q_world_ft, accel)
             if est.valid:
                 self._alpha = float(est.alpha)
                 f0, f1, f2 = est.f_world_on_object.tolist()
                 self._f_contact = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
             else:
                 self._n_bad += 1
+
+    def _hand_acceleration(self, twist: np.ndarray) -> np.ndarray:
+        """The hand acceleration ``[a; omega_dot]`` ``(6,)``: its twist, differenced, low-passed.
+
+        A first-order low pass (``accel_filter_s``) of the backward difference,
+        on Python floats (a dozen operations; numpy calls would cost more).
+        """
+        v = twist.tolist()
+        last = self._twist_last
+        self._twist_last = v
+        a = self._accel_f
+        if last is not None and all(map(math.isfinite, v)):
+            k, inv_dt = self._accel_gain, 1.0 / self._dt_s
+            for i in range(6):
+                a[i] += k * ((v[i] - last[i]) * inv_dt - a[i])
+        return np.array(a)
 
     def _finish_calibration(self) -> None:
         self._calibrating = False

@@ -20,12 +20,14 @@ from handoverkit.recording import (
     POINT,
     POSE,
     TEXT,
+    TF,
     TWIST,
     WRENCH,
     read_topics,
     read_trial,
     schema_for,
     schema_text,
+    tf_frame_names,
     write_trial,
 )
 from handoverkit.trial import Series, Trial
@@ -155,8 +157,10 @@ def test_both_encoders_write_identical_messages(tmp_path: Path) -> None:
                 (ch.topic, sc.name, sc.data, m.log_time, m.publish_time, m.data)
                 for sc, ch, m in make_reader(fh).iter_messages(log_time_order=True)
             ]
-    assert len(streams["numpy"]) == sum(len(tr.series(tp)) for tp in tr.topics)
-    assert streams["numpy"] == streams["mcap_ros2"]
+    trial_msgs = [m for m in streams["numpy"] if m[0] not in ("/tf", "/tf_static")]
+    assert len(trial_msgs) == sum(len(tr.series(tp)) for tp in tr.topics)
+    assert {m[0] for m in streams["numpy"]} - {m[0] for m in trial_msgs} == {"/tf", "/tf_static"}
+    assert streams["numpy"] == streams["mcap_ros2"]  # the tf messages too
 
 
 def test_both_decoders_read_identical_arrays(tmp_path: Path) -> None:
@@ -368,3 +372,225 @@ def test_reads_other_tools_files(tmp_path: Path) -> None:
         read_topics(path, ["/odd"])
     with pytest.warns(UserWarning, match="skipping"):
         assert read_trial(path).meta == {}
+
+
+# --------------------------------------------------------------------------- /tf
+
+PARTIES = {
+    "giver": {"body": "robot", "kind": "robot", "name": "threshold"},
+    "receiver": {"body": "human", "kind": "human", "name": "nominal"},
+}
+S45 = float(np.sin(np.pi / 4))
+
+
+def hands_trial(duration_s: float = 2.0, meta: dict | None = None) -> Trial:
+    """Both hands and the object at 1 kHz; the giver's hand turned 90 deg about y.
+
+    Each pose's x is the sample time, so a message's values say which tick it holds.
+    """
+    t = np.arange(round(duration_s / DT)) * DT
+    n = len(t)
+    tr = Trial(meta={"parties": PARTIES} if meta is None else meta)
+    about_y = np.tile([S45, 0.0, S45, 0.0], (n, 1))  # (w, x, y, z): 90 deg about y
+    identity = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    tr.set_series("/giver/ee/pose", t, np.column_stack([t, np.zeros(n), np.ones(n), about_y]))
+    tr.set_series(
+        "/receiver/ee/pose", t, np.column_stack([t, np.full(n, 0.6), np.ones(n), identity])
+    )
+    tr.set_series(
+        "/truth/object/pose", t, np.column_stack([t, np.full(n, 0.3), np.ones(n), identity])
+    )
+    tr.set_series("/giver/grip/width", t, np.full(n, 0.05))
+    return tr
+
+
+def decoded(path: Path, topic: str) -> list[tuple[int, object, str]]:
+    """(log time ns, decoded message, schema name) of each message of ``topic``."""
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        return [
+            (message.log_time, msg, schema.name)
+            for schema, _, message, msg in reader.iter_decoded_messages(topics=[topic])
+        ]
+
+
+def test_tf_has_one_transform_per_frame_at_the_given_rate(tmp_path: Path) -> None:
+    tr = hands_trial(2.0)
+    path = write_trial(tr, tmp_path / "t.mcap", tf_rate_hz=50.0)
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    (channel,) = [c for c in summary.channels.values() if c.topic == "/tf"]
+    schema = summary.schemas[channel.schema_id]
+    assert (schema.name, schema.encoding) == ("tf2_msgs/msg/TFMessage", "ros2msg")
+    assert schema.data.decode() == schema_text(TF)
+    assert schema.data.decode().startswith("geometry_msgs/TransformStamped[] transforms\n")
+
+    msgs = decoded(path, "/tf")
+    assert len(msgs) == 100  # 2 s at 50 Hz: 0, 0.02, ..., 1.98 s
+    times = np.array([t for t, _, _ in msgs])
+    np.testing.assert_array_equal(times, np.arange(100) * 20_000_000)
+    for t_ns, msg, name in msgs:
+        assert name == "tf2_msgs/msg/TFMessage"
+        assert [tf.child_frame_id for tf in msg.transforms] == [
+            "robot/hand",
+            "human/hand",
+            "object",
+        ]
+        for tf in msg.transforms:
+            assert tf.header.frame_id == "world"
+            assert (tf.header.stamp.sec, tf.header.stamp.nanosec) == divmod(t_ns, 10**9)
+            # The pose sampled at the message's own tick (x is the sample time).
+            assert tf.transform.translation.x == pytest.approx(t_ns / 1e9, abs=1e-12)
+    receiver = msgs[7][1].transforms[1].transform.translation
+    assert (receiver.y, receiver.z) == (0.6, 1.0)
+    assert tf_frame_names(tr.meta) == {
+        "/giver/ee/pose": "robot/hand",
+        "/receiver/ee/pose": "human/hand",
+        "/truth/object/pose": "object",
+    }
+
+
+def test_tf_converts_quaternions_to_ros_order(tmp_path: Path) -> None:
+    """The giver's hand turned 90 deg about y: Trial (w,x,y,z) = (c45, 0, s45, 0)."""
+    path = write_trial(hands_trial(0.1), tmp_path / "t.mcap", tf_rate_hz=100.0)
+    for _, msg, _ in decoded(path, "/tf"):
+        hand, _, obj = msg.transforms
+        q = hand.transform.rotation
+        np.testing.assert_allclose([q.x, q.y, q.z, q.w], [0.0, S45, 0.0, S45], atol=1e-15)
+        assert q.y == pytest.approx(np.sin(np.pi / 4)) and q.w == pytest.approx(np.cos(np.pi / 4))
+        q = obj.transform.rotation
+        assert [q.x, q.y, q.z, q.w] == [0.0, 0.0, 0.0, 1.0]
+
+
+def test_tf_holds_the_latest_sample_of_a_slower_topic(tmp_path: Path) -> None:
+    """Sources at different rates: each message holds the latest sample at or before it."""
+    tr = hands_trial(0.5)
+    t_slow = np.arange(0.004, 0.5, 0.007)  # 7 ms samples, first at 4 ms
+    poses = np.column_stack(
+        [t_slow, np.zeros((len(t_slow), 2)), np.tile([1, 0, 0, 0], (len(t_slow), 1))]
+    )
+    tr.set_series("/receiver/ee/pose", t_slow, poses)
+    msgs = decoded(write_trial(tr, tmp_path / "t.mcap", tf_rate_hz=100.0), "/tf")
+    times = np.array([t for t, _, _ in msgs])
+    assert times[0] == 4_000_000  # the first time every frame has a sample
+    np.testing.assert_array_equal(np.diff(times), 10_000_000)
+    assert times[-1] <= 499_000_000
+    for t_ns, msg, _ in msgs:
+        held = t_slow[np.searchsorted(np.round(t_slow * 1e9), t_ns, side="right") - 1]
+        assert msg.transforms[1].transform.translation.x == held
+        assert msg.transforms[0].transform.translation.x == pytest.approx(t_ns / 1e9)
+
+
+@pytest.mark.parametrize(
+    "meta",
+    [
+        {},
+        {"parties": {"giver": {"body": "robot"}}},  # no receiver
+        {"parties": {"giver": {"body": "arm"}, "receiver": {"body": "arm"}}},  # not distinct
+        {"parties": {"giver": {"body": "/robot"}, "receiver": {"body": "human"}}},  # bad name
+    ],
+)
+def test_tf_frames_fall_back_to_roles(tmp_path: Path, meta: dict) -> None:
+    tr = hands_trial(0.05, meta=meta)
+    _, msg, _ = decoded(write_trial(tr, tmp_path / "t.mcap"), "/tf")[0]
+    names = [tf.child_frame_id for tf in msg.transforms]
+    assert names == ["giver/hand", "receiver/hand", "object"]
+    assert not any(n.startswith("/") for n in names)
+
+
+def test_tf_leaves_out_missing_frames(tmp_path: Path) -> None:
+    tr = hands_trial(0.05)
+    tr.remove("/receiver/ee/pose")
+    _, msg, _ = decoded(write_trial(tr, tmp_path / "t.mcap"), "/tf")[0]
+    assert [tf.child_frame_id for tf in msg.transforms] == ["robot/hand", "object"]
+    no_poses = Trial()
+    no_poses.set_series("/giver/step_us", [0.0, 0.001], [1.0, 2.0])
+    with open(write_trial(no_poses, tmp_path / "n.mcap"), "rb") as fh:
+        topics = {c.topic for c in make_reader(fh).get_summary().channels.values()}
+    assert topics == {"/giver/step_us"}
+
+
+def test_tf_static_aliases_hands_and_places_robot_bases(tmp_path: Path) -> None:
+    parties = {
+        "giver": {**PARTIES["giver"], "base": [0.1, 0.2, 0.45, S45, 0, 0, S45]},
+        "receiver": PARTIES["receiver"],
+    }
+    tr = hands_trial(0.2, meta={"parties": parties})
+    path = write_trial(tr, tmp_path / "t.mcap", tf_rate_hz=50.0)
+    ((t_ns, msg, name),) = decoded(path, "/tf_static")
+    assert name == "tf2_msgs/msg/TFMessage" and t_ns == 0
+    got = {(tf.header.frame_id, tf.child_frame_id): tf.transform for tf in msg.transforms}
+    assert set(got) == {
+        ("robot/hand", "giver_hand"),  # the frame of /truth/giver/object_in_hand
+        ("human/hand", "receiver_hand"),
+        ("world", "robot/base"),
+    }
+    base = got["world", "robot/base"]
+    assert [base.translation.x, base.translation.y, base.translation.z] == [0.1, 0.2, 0.45]
+    assert [base.rotation.x, base.rotation.y, base.rotation.z, base.rotation.w] == [0, 0, S45, S45]
+    alias = got["robot/hand", "giver_hand"]
+    assert [alias.rotation.x, alias.rotation.y, alias.rotation.z, alias.rotation.w] == [0, 0, 0, 1]
+    assert alias.translation.x == alias.translation.y == alias.translation.z == 0.0
+
+    # r2r: both bases; a party without a base pose (or a bad one) gets none.
+    parties = {
+        "giver": {"body": "right", "kind": "robot", "base": [0.25, 0, 0.45, 1, 0, 0, 0]},
+        "receiver": {"body": "left", "kind": "robot", "base": [-0.25, 0, 0.45, 1, 0, 0, 0]},
+    }
+    tr = hands_trial(0.05, meta={"parties": parties})
+    ((_, msg, _),) = decoded(write_trial(tr, tmp_path / "r2r.mcap"), "/tf_static")
+    bases = {
+        tf.child_frame_id: tf.transform.translation.x
+        for tf in msg.transforms
+        if tf.header.frame_id == "world"
+    }
+    assert bases == {"right/base": 0.25, "left/base": -0.25}
+    parties = {**parties, "giver": {"body": "right", "kind": "robot", "base": "not a pose"}}
+    tr = hands_trial(0.05, meta={"parties": parties})
+    ((_, msg, _),) = decoded(write_trial(tr, tmp_path / "c.mcap"), "/tf_static")
+    assert [tf.child_frame_id for tf in msg.transforms if tf.header.frame_id == "world"] == [
+        "left/base"
+    ]
+
+
+@pytest.mark.parametrize("cdr", ["numpy", "mcap_ros2"])
+def test_tf_is_not_read_back_into_the_trial(tmp_path: Path, cdr: str) -> None:
+    import warnings
+
+    tr = hands_trial(0.3)
+    path = write_trial(tr, tmp_path / "t.mcap", cdr=cdr)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # skipping /tf is silent
+        back = read_trial(path, cdr=cdr)
+        assert sorted(read_topics(path, cdr=cdr)) == tr.topics
+    assert_same_trial(tr, back)
+    assert back.meta == {"parties": PARTIES}
+    with pytest.raises(FileFormatError, match="view of the pose"):
+        read_topics(path, ["/tf"])
+    # Read, then write again: the same tf messages, byte for byte.
+    again = write_trial(back, tmp_path / "again.mcap", cdr=cdr)
+    raw = {}
+    for name, file in (("first", path), ("again", again)):
+        with open(file, "rb") as fh:
+            raw[name] = [
+                (ch.topic, m.log_time, m.data)
+                for _, ch, m in make_reader(fh).iter_messages(topics=["/tf", "/tf_static"])
+            ]
+    assert len(raw["first"]) == 31 and raw["again"] == raw["first"]  # 30 /tf + 1 /tf_static
+
+
+def test_tf_rate_checks_and_switch_off(tmp_path: Path) -> None:
+    tr = hands_trial(0.05)
+    for bad in (0.0, -50.0, float("nan"), float("inf"), 2e9):
+        with pytest.raises(InputError, match="tf_rate_hz"):
+            write_trial(tr, tmp_path / "t.mcap", tf_rate_hz=bad)
+    assert list(tmp_path.iterdir()) == []
+    path = write_trial(tr, tmp_path / "t.mcap", tf_rate_hz=None)
+    with open(path, "rb") as fh:
+        topics = {c.topic for c in make_reader(fh).get_summary().channels.values()}
+    assert topics == set(tr.topics)
+    # A trial topic named /tf would be shadowed: refused unless tf is off.
+    tr.set_series("/tf", [0.0], [1.0])
+    with pytest.raises(InputError, match="'/tf'"):
+        write_trial(tr, tmp_path / "clash.mcap")
+    assert_same_trial(tr, read_trial(write_trial(tr, tmp_path / "own.mcap", tf_rate_hz=None)))

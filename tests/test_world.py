@@ -186,7 +186,9 @@ def test_parties_decide_at_their_own_rates():
     assert np.all(np.isfinite(robot_us))
     decided = np.flatnonzero(np.isfinite(human_us))
     assert np.all(np.diff(decided) == 5)  # SimulatedHuman.period_s = 5 ms
-    assert tr.meta["parties"]["giver"] == {"body": "robot", "kind": "robot", "name": "threshold"}
+    giver = tr.meta["parties"]["giver"]
+    assert (giver["body"], giver["kind"], giver["name"]) == ("robot", "robot", "threshold")
+    assert giver["base"] == [0.0, 0.0, 0.45, 1.0, 0.0, 0.0, 0.0]  # the recording's /tf_static
     assert tr.meta["parties"]["receiver"]["kind"] == "human"
 
 

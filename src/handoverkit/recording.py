@@ -3,7 +3,10 @@
 The file opens in Foxglove and ROS 2 tooling (``ros2 bag`` with the MCAP
 storage plugin): every topic of the trial becomes one channel with CDR
 messages of a real ROS 2 message type, every tick is kept (nothing is
-decimated), and messages are written in time order.
+decimated), and messages are written in time order. Two more channels,
+``/tf`` and ``/tf_static`` (``tf2_msgs/TFMessage``), give viewers a 3-D scene
+(see *Transforms* below); they are a view of the pose topics, not topics of
+the trial.
 
 Schema per topic, first matching row wins (``k`` is the value width):
 
@@ -42,6 +45,25 @@ Conventions on the wire:
 - :attr:`Trial.meta` goes into an MCAP metadata record ``handoverkit.meta``
   (each key's value as JSON), and a record ``handoverkit.topics`` keeps each
   topic's schema and width so that empty topics and shapes read back exactly.
+
+Transforms (``tf_rate_hz=``, default :data:`DEFAULT_TF_RATE_HZ`; ``None``
+writes neither channel):
+
+- ``/tf`` carries, every ``1 / tf_rate_hz`` s of trial time (decimated from
+  the 1 kHz ticks, starting when every source has a sample), one
+  ``geometry_msgs/TransformStamped`` per frame, parent ``world``, each the
+  latest sample at or before the message time of its source topic:
+  ``/giver/ee/pose`` -> ``<body>/hand``, ``/receiver/ee/pose`` ->
+  ``<body>/hand``, ``/truth/object/pose`` -> ``object`` (the CoM frame).
+  ``<body>`` is ``meta["parties"][role]["body"]`` (``robot/hand``,
+  ``human/hand``, ``left/hand`` ...), the role (``giver/hand``) where the meta
+  has no parties. Frames whose topic the trial lacks are left out.
+- ``/tf_static`` (one message, at the first ``/tf`` time) holds an identity
+  transform from each hand frame to ``<role>_hand`` (the frame of
+  ``/truth/<role>/object_in_hand``) and, for each robot party whose base
+  pose ``meta["parties"][role]["base"]`` gives, ``world`` -> ``<body>/base``.
+- Reading skips both channels (the Trial is rebuilt from its own topics);
+  asking :func:`read_topics` for one of them raises.
 
 Two CDR encoders sit behind the ``cdr=`` switch and produce byte-identical
 messages (a test checks it): ``"numpy"`` (default) builds all messages of a
@@ -114,6 +136,11 @@ _MSG_DEFS: dict[str, str] = {
     "geometry_msgs/AccelStamped": "std_msgs/Header header\nAccel accel\n",
     "geometry_msgs/WrenchStamped": "std_msgs/Header header\nWrench wrench\n",
     "geometry_msgs/PointStamped": "std_msgs/Header header\nPoint point\n",
+    "geometry_msgs/Transform": "Vector3 translation\nQuaternion rotation\n",
+    "geometry_msgs/TransformStamped": (
+        "std_msgs/Header header\nstring child_frame_id\nTransform transform\n"
+    ),
+    "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
     "sensor_msgs/JointState": (
         "std_msgs/Header header\n"
         "string[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n"
@@ -134,6 +161,24 @@ JOINTS = "sensor_msgs/JointState"
 FLOAT = "std_msgs/Float64"
 TEXT = "std_msgs/String"
 ARRAY = "std_msgs/Float64MultiArray"
+TF = "tf2_msgs/TFMessage"
+
+TF_TOPIC = "/tf"
+TF_STATIC_TOPIC = "/tf_static"
+DEFAULT_TF_RATE_HZ = 100.0
+"""Default rate of ``/tf`` messages, Hz of trial time (the trial ticks at 1 kHz)."""
+WORLD_FRAME = "world"
+
+# Message types the reader turns into Series (nested-only types and TF are not).
+_READABLE = frozenset({POSE, TWIST, ACCEL, WRENCH, POINT, JOINTS, FLOAT, TEXT, ARRAY})
+# Source topic of each dynamic tf frame: (topic, role or None for the object).
+_TF_SOURCES: tuple[tuple[str, str | None], ...] = (
+    ("/giver/ee/pose", "giver"),
+    ("/receiver/ee/pose", "receiver"),
+    ("/truth/object/pose", None),
+)
+_OBJECT_FRAME = "object"
+_FRAME_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 _SUFFIX_SCHEMAS: tuple[tuple[str, int, str], ...]
 _SUFFIX_SCHEMAS = (("/pose", 7, POSE), ("/twist", 6, TWIST), ("/accel", 6, ACCEL))
@@ -278,10 +323,17 @@ class _Plan:
     frame_id: str
     joint_field: str
     joint_names: tuple[str, ...]
+    transforms: tuple[tuple[str, str], ...] = ()  # TF: (parent, child) per 7 columns
 
     def items(self) -> list[_Item]:
         """The message layout as primitives, in wire order."""
         s, k = self.schema, self.width
+        if s == TF:
+            items = [_Item("u32", len(self.transforms))]
+            for j, (parent, child) in enumerate(self.transforms):
+                items += _header_items(parent) + _string_items(child)
+                items += _f64_items([7 * j + c for c in _POSE_COLS_TO_ROS])
+            return items
         if s == POSE:
             return _header_items(self.frame_id) + _f64_items(_POSE_COLS_TO_ROS)
         if s in (TWIST, ACCEL, WRENCH, POINT):
@@ -319,6 +371,21 @@ class _Plan:
         s = self.schema
         header = {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": self.frame_id}
         v = [float(x) for x in row]
+        if s == TF:
+            stamp = {"sec": sec, "nanosec": nsec}
+            return {
+                "transforms": [
+                    {
+                        "header": {"stamp": stamp, "frame_id": parent},
+                        "child_frame_id": child,
+                        "transform": {
+                            "translation": dict(zip("xyz", v[7 * j : 7 * j + 3], strict=True)),
+                            "rotation": dict(zip("wxyz", v[7 * j + 3 : 7 * j + 7], strict=True)),
+                        },
+                    }
+                    for j, (parent, child) in enumerate(self.transforms)
+                ]
+            }
         if s == POSE:
             pos = dict(zip("xyz", v[0:3], strict=True))
             quat = {"x": v[4], "y": v[5], "z": v[6], "w": v[3]}
@@ -533,12 +600,134 @@ def _plan_topics(
     return out
 
 
+def _party_bodies(meta: Mapping[str, Any]) -> dict[str, tuple[str, str]]:
+    """Role -> (body name, kind) from ``meta["parties"]``; ``{}`` if absent or unusable.
+
+    Body names must be plain identifiers (they become tf frame prefixes) and
+    distinct; otherwise the frames fall back to the role names.
+    """
+    parties = meta.get("parties")
+    if not isinstance(parties, Mapping):
+        return {}
+    out: dict[str, tuple[str, str]] = {}
+    for role in ("giver", "receiver"):
+        party = parties.get(role)
+        if not isinstance(party, Mapping):
+            return {}
+        body = party.get("body")
+        if not isinstance(body, str) or not _FRAME_NAME.fullmatch(body):
+            return {}
+        out[role] = (body, str(party.get("kind", "")))
+    if len({body for body, _ in out.values()}) != len(out):
+        return {}
+    return out
+
+
+def tf_frame_names(meta: Mapping[str, Any]) -> dict[str, str]:
+    """The tf child frame of each source topic: ``{"/giver/ee/pose": "robot/hand", ...}``.
+
+    Hands are ``<body>/hand`` with the body from ``meta["parties"]``, or
+    ``<role>/hand`` without it; the object is ``object``. All have parent
+    ``world``.
+    """
+    bodies = _party_bodies(meta)
+    return {
+        topic: _OBJECT_FRAME if role is None else f"{bodies.get(role, (role, ''))[0]}/hand"
+        for topic, role in _TF_SOURCES
+    }
+
+
+def _robot_bases(meta: Mapping[str, Any]) -> list[tuple[str, np.ndarray]]:
+    """``(body, [p; q])`` of each robot party with a ``base`` pose in ``meta["parties"]``.
+
+    The world records each robot's base pose ``[x, y, z, qw, qx, qy, qz]``
+    there; anything missing or malformed gives no base.
+    """
+    parties = meta.get("parties")
+    if not isinstance(parties, Mapping):
+        return []
+    out = []
+    for role, (body, kind) in _party_bodies(meta).items():
+        entry = parties.get(role)
+        base = entry.get("base") if isinstance(entry, Mapping) and kind == "robot" else None
+        if base is None:
+            continue
+        try:
+            pose = np.asarray(base, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            continue
+        if pose.shape == (7,) and np.all(np.isfinite(pose)):
+            out.append((body, pose))
+    return out
+
+
+def _plan_tf(trial: Trial, rate_hz: float) -> list[tuple[_Plan, np.ndarray, Any]]:
+    """The ``/tf`` (decimated hand and object poses) and ``/tf_static`` plans.
+
+    Raises:
+        InputError: a bad rate, or the trial has a topic named ``/tf`` or
+            ``/tf_static``.
+    """
+    period_ns = round(_NS_PER_S / rate_hz) if np.isfinite(rate_hz) and rate_hz > 0 else 0
+    if period_ns < 1:
+        raise InputError(
+            f"write_trial: tf_rate_hz: expected a finite rate > 0 Hz (at most 1e9) "
+            f"or None, got {rate_hz!r}"
+        )
+    clash = [tp for tp in (TF_TOPIC, TF_STATIC_TOPIC) if tp in trial.topics]
+    if clash:
+        raise InputError(
+            f"write_trial: the trial has topic(s) {clash}, which the tf views would "
+            "overwrite; rename them or pass tf_rate_hz=None"
+        )
+    names = tf_frame_names(trial.meta)
+    sources = []  # (role, child frame, t_ns sorted, values)
+    for topic, role in _TF_SOURCES:
+        if topic not in trial.topics:
+            continue
+        series = trial.series(topic)
+        if len(series) == 0 or isinstance(series.values, list):
+            continue
+        values = np.asarray(series.values, dtype=float)
+        if values.shape != (len(series), 7):
+            continue
+        t_ns = np.round(np.asarray(series.t, dtype=float) * _NS_PER_S).astype(np.int64)
+        order = np.argsort(t_ns, kind="stable")
+        sources.append((role, names[topic], t_ns[order], values[order]))
+    if not sources:
+        return []
+    start = max(int(t[0]) for _, _, t, _ in sources)
+    end = max(int(t[-1]) for _, _, t, _ in sources)
+    grid = np.arange(start, end + 1, period_ns, dtype=np.int64)
+    held = [v[np.searchsorted(t, grid, side="right") - 1] for _, _, t, v in sources]
+    dynamic = tuple((WORLD_FRAME, child) for _, child, _, _ in sources)
+    tf = _Plan(TF_TOPIC, TF, 7 * len(sources), WORLD_FRAME, "", (), dynamic)
+    plans: list[tuple[_Plan, np.ndarray, Any]] = [(tf, grid, np.hstack(held))]
+
+    identity = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    static: list[tuple[str, str]] = []
+    poses: list[np.ndarray] = []
+    for role, child, _, _ in sources:
+        if role is not None:
+            static.append((child, f"{role}_hand"))
+            poses.append(identity)
+    for body, pose in _robot_bases(trial.meta):
+        static.append((WORLD_FRAME, f"{body}/base"))
+        poses.append(pose)
+    if static:
+        plan = _Plan(TF_STATIC_TOPIC, TF, 7 * len(static), WORLD_FRAME, "", (), tuple(static))
+        plans.append((plan, grid[:1], np.concatenate(poses)[None, :]))
+    return plans
+
+
 def _topic_table(plans: list[tuple[_Plan, np.ndarray, Any]]) -> dict[str, str]:
+    """The trial's topics (not the ``/tf`` views) with schema and width, as JSON."""
     return {
         p.topic: json.dumps(
             {"schema": p.schema, "width": p.width, "text": p.schema == TEXT, "field": p.joint_field}
         )
         for p, _, _ in plans
+        if p.schema != TF
     }
 
 
@@ -631,6 +820,7 @@ def write_trial(
     frame_ids: Mapping[str, str] | None = None,
     joint_names: Mapping[str, Sequence[str]] | None = None,
     cdr: CdrBackend = "numpy",
+    tf_rate_hz: float | None = DEFAULT_TF_RATE_HZ,
 ) -> Path:
     """Write every sample of every topic of ``trial`` to one MCAP file, atomically.
 
@@ -643,18 +833,25 @@ def write_trial(
             ``sensor_msgs/JointState`` topics; default ``<role>_joint<i>``.
         cdr: ``"numpy"`` (fast, default) or ``"mcap_ros2"`` (reference
             serialiser); both write identical message bytes.
+        tf_rate_hz: rate of the ``/tf`` messages (hands and object, parent
+            ``world``) in Hz of trial time, decimated from the trial's ticks;
+            ``/tf_static`` is written once beside it. ``None`` writes
+            neither. See the module's *Transforms*.
 
     Returns:
         The path written.
 
     Raises:
-        InputError: a topic has non-finite or negative stamps, or joint names
-            do not match the joint count.
+        InputError: a topic has non-finite or negative stamps, joint names
+            do not match the joint count, ``tf_rate_hz`` is not a positive
+            rate, or the trial has its own ``/tf`` or ``/tf_static`` topic.
         MissingFileError: the output folder does not exist.
     """
     if cdr not in ("numpy", "mcap_ros2"):
         raise InputError(f"write_trial: cdr: expected 'numpy' or 'mcap_ros2', got {cdr!r}")
     plans = _plan_topics(trial, frame_ids, joint_names)
+    if tf_rate_hz is not None:
+        plans += _plan_tf(trial, tf_rate_hz)
     write = _write_numpy if cdr == "numpy" else _write_mcap_ros2
     with atomic_write(path) as fh:
         write(fh, plans, trial.meta)
@@ -711,7 +908,7 @@ def _decode_topic(
             return Series(t=t_s, values=[_decode_text(d) for d in datas])
         decode = decoder_for(schema)
         return Series(t=t_s, values=[str(decode(d).data) for d in datas])
-    if name not in _MSG_DEFS or name in ("std_msgs/Header", "builtin_interfaces/Time"):
+    if name not in _READABLE:
         raise FileFormatError(f"read_topics: topic {topic!r} has unsupported message type {name!r}")
     decode = decoder_for(schema)
     if not datas:
@@ -827,10 +1024,18 @@ def _read(
             out[topic] = Series(t=np.zeros(0), values=empty)
             continue
         schema = topic_schema[topic]
+        if schema is not None and _short_type_name(schema.name) == TF:
+            if wanted is not None:
+                raise FileFormatError(
+                    f"read_topics: topic {topic!r} ({schema.name}) is a view of the pose "
+                    "topics, not read back; read /giver/ee/pose, /receiver/ee/pose or "
+                    "/truth/object/pose instead"
+                )
+            continue  # write_trial's /tf and /tf_static (or another tool's): not Trial topics
         if (
             schema is None
             or schema.encoding != "ros2msg"
-            or _short_type_name(schema.name) not in _MSG_DEFS
+            or _short_type_name(schema.name) not in _READABLE
         ):
             what = "no schema" if schema is None else f"{schema.encoding}:{schema.name}"
             if wanted is not None:

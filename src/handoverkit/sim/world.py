@@ -42,7 +42,7 @@ from handoverkit.errors import ConfigError
 from handoverkit.mechanics import GRAVITY
 from handoverkit.party import Command, Observation, Party, Role
 from handoverkit.sim.bodies import HumanBody, RobotBody
-from handoverkit.sim.scene import Scene
+from handoverkit.sim.scene import RobotBodySpec, Scene
 from handoverkit.spatial import matrix_from_quat
 from handoverkit.trial import Trial
 
@@ -179,16 +179,24 @@ class World:
             )
         self._partner = {self.giver.name: self.receiver, self.receiver.name: self.giver}
 
-    def parties_meta(self) -> dict[str, dict[str, str]]:
-        """``meta["parties"]``: role -> the body, its kind and the party's name."""
-        return {
-            s.role.value: {
+    def parties_meta(self) -> dict[str, dict[str, Any]]:
+        """``meta["parties"]``: role -> the body, its kind, the party's name (a robot's base pose).
+
+        A robot's entry also has ``"base"``: its base pose ``[x, y, z, qw, qx,
+        qy, qz]`` in the world (the recording's ``/tf_static``).
+        """
+        out: dict[str, dict[str, Any]] = {}
+        for s in (self.giver, self.receiver):
+            entry: dict[str, Any] = {
                 "body": s.name,
                 "kind": s.body.kind,
                 "name": str(getattr(s.party, "name", type(s.party).__name__)),
             }
-            for s in (self.giver, self.receiver)
-        }
+            spec = self.scene.spec.body(s.name)
+            if isinstance(s.body, RobotBody) and isinstance(spec, RobotBodySpec):
+                entry["base"] = [*map(float, spec.base_pos), *map(float, spec.base_quat)]
+            out[s.role.value] = entry
+        return out
 
     # -- the loop ---------------------------------------------------------
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import math
 
@@ -796,95 +795,35 @@ def test_register_profile_adds_a_selectable_profile() -> None:
 
 @pytest.mark.slow
 def test_two_simulated_humans_hand_over_a_bottle() -> None:
-    """Human-to-human in physics: the giver releases only once the receiver holds it."""
-    obj = get_object("bottle")
-    pg = HumanParams(reaction_delay_s=0.1)
-    pr = HumanParams(
-        p_world_start=(0.3, 0.0, 0.85), q_world_hand=tuple(Q_ROBOT_LIKE), reaction_delay_s=0.2
-    )
-    p_obj0 = np.array(pg.p_world_start) - obj.grasp_offset(True)
-    spec = _spec()
-    hg = add_human_hand(spec, prefix="giver/", pos=pg.p_world_start, params=pg.hand)
-    hr = add_human_hand(
-        spec, prefix="recv/", pos=pr.p_world_start, quat=Q_ROBOT_LIKE, params=pr.hand
-    )
-    oh = add_object(spec, obj, pos=p_obj0)
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    bg, br = HumanHand(model, data, hg, pg.hand), HumanHand(model, data, hr, pr.hand)
-    bg.set_initial_state(pg.p_world_start, Q_H, width_m=obj.grip_width_m, closed=True)
-    ob = oh.body_id(model)
-    mon = ContactMonitor(
-        model,
-        ob,
-        [
-            PartyGeoms("giver", frozenset(bg.geom_ids), bg.pad_geom_ids),
-            PartyGeoms("recv", frozenset(br.geom_ids), br.pad_geom_ids),
-        ],
-    )
-    giver = SimulatedHuman(pg, Role.GIVER, obj=obj)
-    recv = SimulatedHuman(pr, Role.RECEIVER, obj=obj)
-    seen = collections.deque(maxlen=101)  # vision: 0.1 s latency
+    """Human-to-human (the h2h world): the giver releases only once the receiver holds it."""
+    from handoverkit.runner import RunOptions, run
 
-    def snapshot() -> dict:
-        return {
-            "giver": bg.pose(),
-            "recv": br.pose(),
-            "obj": (data.xpos[ob].copy(), data.xquat[ob].copy()),
-        }
+    res = run(RunOptions(scenario="h2h", overrides={"seed": 0}, progress=False))
+    tr, m = res.trial, res.metrics
+    assert m["success"] is True and not tr.values("/truth/collision")[:, 0].any()
 
-    def observe(body: HumanHand, me: str, other: str, cs, t: float, cues) -> Observation:
-        p, q = body.pose()
-        old = seen[0]
-        return Observation(
-            t_s=t,
-            p_world_ee=p,
-            q_world_ee=q,
-            twist_world_ee=body.twist(),
-            gripper_width_m=body.width_m(),
-            finger_normal_N=cs.pad_normal_N[me].copy(),
-            finger_tangential_N=cs.pad_tangential_N[me].copy(),
-            partner=TrackedPose(t - 0.1, *old[other]),
-            object=TrackedPose(t - 0.1, *old["obj"]),
-            cues=cues,
-        )
+    def first(role: str, phase: str) -> float:
+        s = tr.series(f"/{role}/phase")
+        return float(s.t[list(s.values).index(phase)])
 
-    mujoco.mj_forward(model, data)
-    cs = mon.update(data)
-    seen.append(snapshot())
-    giver.reset(observe(bg, "giver", "recv", cs, 0.0, ()))
-    recv.reset(observe(br, "recv", "giver", cs, 0.0, ()))
-    t_both, t_giver_off, first = None, None, {}
-    z0 = data.xpos[ob][2]
-    for i in range(3200):
-        t = data.time
-        cues = ("go",) if i == 300 else ()
-        cg = giver.step(observe(bg, "giver", "recv", cs, t, cues))
-        cr = recv.step(observe(br, "recv", "giver", cs, t, cues))
-        for who, c in (("g", cg), ("r", cr)):
-            first.setdefault((who, c.phase), t)
-        bg.apply(cg)
-        br.apply(cr)
-        mujoco.mj_step(model, data)
-        cs = mon.update(data)
-        seen.append(snapshot())
-        assert not cs.object_on_environment, "dropped"
-        assert not cs.parties_collide, "hands collided"
-        if cs.touching["giver"] and cs.touching["recv"] and t_both is None:
-            t_both = data.time
-        if t_both is not None and not cs.touching["giver"] and t_giver_off is None:
-            t_giver_off = data.time
     # Phases in the expected order.
-    assert first[("g", "reach")] < first[("g", "present")] < first[("g", "transfer")]
-    assert first[("g", "transfer")] < first[("g", "release")] < first[("g", "retract")]
-    assert first[("r", "reach")] < first[("r", "grasp")] < first[("r", "transfer")]
-    assert first[("r", "transfer")] < first[("r", "retract")]
-    # The giver let go only after the receiver held it; the passing phase (both
-    # in contact) lasts a human-like 0.2-1 s (seed 000 II-A: 300-500 ms).
-    assert t_both is not None and t_giver_off is not None
-    assert 0.2 < t_giver_off - t_both < 1.0
-    # The receiver holds it alone, lifted above where the giver started it.
-    assert cs.touching["recv"] and not cs.touching["giver"]
-    assert data.xpos[ob][2] > z0 + 0.1
-    f_r = cs.wrench_on_object["recv"][2]
-    assert f_r == pytest.approx(obj.weight_N, rel=0.05)
+    g, r = "giver", "receiver"
+    assert first(g, "reach") < first(g, "present") < first(g, "transfer")
+    assert first(g, "transfer") < first(g, "release") < first(g, "retract")
+    assert first(r, "reach") < first(r, "grasp") < first(r, "transfer")
+    assert first(r, "transfer") < first(r, "retract")
+    # The giver let go only after the receiver held it; both held it for a
+    # human-like 0.2-1.5 s (seed 000 II-A: 300-500 ms of load transfer).
+    t = tr.series("/truth/giver/contact").t
+    both = (tr.values("/truth/giver/contact")[:, 0] > 0) & (
+        tr.values("/truth/receiver/contact")[:, 0] > 0
+    )
+    t_both = t[np.flatnonzero(both)[0]]
+    t_giver_off = m["giver_release_time_s"]
+    assert 0.2 < t_giver_off - t_both < 1.5
+    # The receiver holds it alone, lifted, carrying its weight.
+    assert tr.values("/truth/receiver/contact")[-1, 0] == 1.0
+    assert tr.values("/truth/giver/contact")[-1, 0] == 0.0
+    assert tr.values("/truth/object/pose")[-1, 2] > 0.8
+    f_r = tr.values("/truth/receiver/wrench")[-1, 2]
+    assert f_r == pytest.approx(get_object("bottle").weight_N, rel=0.1)

@@ -48,13 +48,7 @@ All geoms collide with everything (object, robot, environment) except each
 other; contacts between the hand and the robot are how the world detects a
 collision.
 
-Default numbers: hand mass 0.45 kg (0.6 % of a 75 kg adult, Winter,
-*Biomechanics and Motor Control of Human Movement*, 4th ed., table 4.1);
-grip up to 40 N (a comfortable pinch/power grip well under the ~100 N
-maximal pinch of adults); aperture up to 0.11 m; arm endpoint stiffness
-200-600 N/m and 5-20 N m/rad (issue 3; the relaxed-to-moderately-co-contracted
-range of Mussa-Ivaldi et al. 1985 and Burdet et al. 2001 measurements of
-human arm endpoint stiffness); skin friction about 1.0.
+Default numbers and their sources: :mod:`handoverkit.human.hand`.
 """
 
 from __future__ import annotations

@@ -34,7 +34,7 @@ def test_version(capsys):
     assert __version__ in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("sub", ["bench", "learn"])
+@pytest.mark.parametrize("sub", ["learn"])
 def test_not_yet_available_is_exit_2_without_a_result(sub, capsys):
     assert main([sub]) == 2
     captured = capsys.readouterr()

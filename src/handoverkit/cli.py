@@ -72,17 +72,42 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
 def _add_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "bench",
-        help="run many seeded trials and report metric statistics",
+        help="run many seeded trials per controller and compare their metrics",
         description=(
-            "Benchmark a controller over many seeded trials of a scenario and "
-            "report mean and spread of every metric. Not available yet: it arrives "
-            "with the benchmark issue; until then use 'handoverkit run' per seed."
+            "Run TRIALS trials of SCENARIO for each controller; trial i of every "
+            "controller faces the same simulated partner (its seed derives from "
+            "--seed and i, and 'handoverkit run SCENARIO --controller C --seed SEED' "
+            "reproduces it). Prints a table per controller (success rate, failures by "
+            "kind, mean, std and median of the main metrics over successful trials). "
+            "With --out, writes DIR/bench.json after every finished trial (running the "
+            "same command again resumes) and DIR/comparison.png (bars with error bars "
+            "per metric and controller)."
         ),
     )
-    p.add_argument("scenario", nargs="?", default="r2h")
-    p.add_argument("--controller", default=None)
-    p.add_argument("--trials", type=int, default=20)
-    p.set_defaults(func=_cmd_not_yet, what="'handoverkit bench'")
+    p.add_argument("scenario", help="scenario name (see 'handoverkit list')")
+    p.add_argument(
+        "--controllers",
+        default=None,
+        help="comma-separated controller names (default: threshold; 'none', the only one, for h2h)",
+    )
+    p.add_argument("--trials", type=int, default=20, help="trials per controller (default: 20)")
+    p.add_argument("--seed", type=int, default=0, help="bench seed (default: 0)")
+    p.add_argument(
+        "--workers", type=int, default=None, help="parallel trials (default: the CPU count)"
+    )
+    p.add_argument(
+        "--executor", choices=["process", "ray"], default="process",
+        help="a local process pool (default), or a Ray cluster (needs handoverkit[distributed])",
+    )  # fmt: skip
+    p.add_argument(
+        "--object", dest="object_name", default=None, help="object name from the registry"
+    )
+    p.add_argument("--human-profile", default=None, help="simulated human profile name")
+    p.add_argument("--config", type=Path, default=None, help="TOML file overriding any parameter")
+    p.add_argument("--out", type=Path, default=None, help="output folder (bench.json, figure)")
+    p.add_argument("--json", action="store_true", help="print the aggregates as JSON on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_bench)
 
 
 def _add_learn(sub: argparse._SubParsersAction) -> None:
@@ -162,6 +187,46 @@ def _cmd_run(args: argparse.Namespace) -> int:
         console.print(summary_table(result))
         for note in result.notes:
             console.print(note)
+    return EXIT_OK
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from handoverkit.bench import BenchConfig, run_bench, summary_tables
+
+    overrides = {"object": args.object_name, "human_profile": args.human_profile}
+    config = BenchConfig(
+        scenario=args.scenario,
+        controllers=tuple(c.strip() for c in (args.controllers or "").split(",") if c.strip()),
+        trials=args.trials,
+        seed=args.seed,
+        workers=args.workers,
+        executor=args.executor,
+        config_path=args.config,
+        overrides={k: v for k, v in overrides.items() if v is not None},
+        out_dir=args.out,
+    )
+    try:
+        result = run_bench(config, progress=not (args.quiet or args.json))
+    except KeyboardInterrupt:
+        if args.out is not None:
+            print(
+                f"handoverkit: {args.out / 'bench.json'} keeps the finished trials; "
+                "run the same command again to resume",
+                file=sys.stderr,
+            )
+        raise
+    if args.json:
+        print(json.dumps(result.aggregates, indent=2, sort_keys=True, allow_nan=False))
+        return EXIT_OK
+    from rich.console import Console
+
+    console = Console()
+    for table in summary_tables(result):
+        console.print(table)
+    if result.resumed:
+        console.print(f"resumed {result.resumed} finished trials, ran {result.ran}")
+    for name, path in result.files.items():
+        console.print(f"wrote {name}: {path}")
     return EXIT_OK
 
 

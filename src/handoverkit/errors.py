@@ -44,6 +44,14 @@ class OutputError(HandoverError, OSError):
     """An output (a folder, a file) cannot be written where the caller asked."""
 
 
+class BenchInterruptedError(HandoverError, RuntimeError):
+    """The bench stopped before its plan was done (a worker process died).
+
+    ``bench.json`` keeps every trial finished before; running the same bench
+    again resumes.
+    """
+
+
 class NotAvailableError(HandoverError):
     """A feature is not part of this installation or not implemented yet.
 

@@ -160,6 +160,7 @@ def build_world(
     from handoverkit.objects import get_object, objects_from_tables
     from handoverkit.scenario import facing_human
     from handoverkit.sim import world as sim_world
+    from handoverkit.sim.bodies import RobotBody
     from handoverkit.sim.scene import build_scene
 
     extra = objects_from_tables(config.objects) if config.objects else None
@@ -183,10 +184,12 @@ def build_world(
             parties[name] = SimulatedHuman(humans[name], role, obj=obj)
             continue
         rc = config.robot_config(name)
+        body = scene.bodies[name]
+        assert isinstance(body, RobotBody)
         context = ControllerContext(
             role=role,
             object=obj,
-            hand=scene.bodies[name].hand,  # type: ignore[union-attr]
+            hand=body.hand,
             dt_s=float(scene.model.opt.timestep),
             start_pos=np.asarray(rc.start_pos, dtype=float),
             start_quat=np.asarray(rc.start_quat, dtype=float),

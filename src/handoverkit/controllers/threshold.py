@@ -193,7 +193,7 @@ class ThresholdController:
             LoadShareParams(
                 object_mass_kg=float(obj.mass_kg),
                 hand_mass_kg=float(hand.mass_kg),  # HandParams.mass_kg includes the fingers
-                p_ft_hand_com=tuple(hand.com_m),
+                p_ft_hand_com=hand.com_m,
                 p_ft_grasp=(0.0, 0.0, float(hand.tcp_z_m)),
             ),
             compiled=compiled,

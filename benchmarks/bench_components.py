@@ -6,10 +6,11 @@ Everything here runs inside the 1 kHz loop. Each figure is the median of
 repeated ``timeit`` batches on a mid-trial state; set OPENBLAS_NUM_THREADS=1
 (done here) as the control process does. The benchmark runs itself twice, in
 child processes with ``HANDOVERKIT_JIT=0`` (the numpy references) and with the
-compiled kernels (:mod:`handoverkit.jit`), and prints both columns. The last
-two lines are whole-trial loops: wall time per 1 ms tick of a 3 s r2h trial,
-with the threshold controller and with a robot that repeats one command (the
-world's own cost).
+compiled kernels (:mod:`handoverkit.jit`), and prints both columns. Indented
+rows are parts of the row above them. The last rows are whole-trial loops:
+wall time per 1 ms tick of a 3 s r2h trial, with the threshold controller and
+with a robot that repeats one command (the world's own cost), and the first
+of them over the bare ``mj_step``.
 """
 
 from __future__ import annotations
@@ -24,16 +25,6 @@ import timeit
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import mujoco
-import numpy as np
-
-from handoverkit.controllers import ControllerContext, make_controller
-from handoverkit.human.behaviour import SimulatedHuman
-from handoverkit.human.profiles import sample_human
-from handoverkit.objects import get_object
-from handoverkit.party import Role
-from handoverkit.scenario import ScenarioConfig
-from handoverkit.sim.scene import build_scene
-from handoverkit.sim.world import World
 
 
 def _median_us(fn, number: int = 500, repeat: int = 7) -> float:
@@ -56,47 +47,48 @@ def main() -> None:
     for name, ref in columns["numpy"].items():
         fast = columns["compiled"][name]
         print(f"{name:44s} {ref:9.1f} {fast:9.1f}")
+    loop = "world loop per tick, threshold controller"
+    ratios = [columns[c][loop] / columns[c]["physics mj_step"] for c in ("numpy", "compiled")]
+    print(f"{'world loop / mj_step':44s} {ratios[0]:8.1f}x {ratios[1]:8.1f}x")
 
 
 def _measure() -> dict[str, float]:
     from handoverkit import jit
+    from handoverkit.runner import RunOptions, build_config, build_world
 
+    world = build_world(build_config(RunOptions()))  # r2h: the robot gives
     jit.warm_up()
-    cfg = ScenarioConfig()
-    obj = get_object(cfg.object)
-    hp = sample_human(cfg.human_profile, np.random.default_rng(0), Role.RECEIVER)
-    sc = build_scene(cfg, obj, hp)
+    sc = world.scene
     m, d = sc.model, sc.data
-    ctx = ControllerContext(
-        role=Role.GIVER,
-        object=obj,
-        hand=sc.hand_params,
-        dt_s=float(m.opt.timestep),
-        start_pos=np.asarray(cfg.robot.start_pos),
-        start_quat=np.asarray(cfg.robot.start_quat),
-        retract_pos=np.asarray(cfg.robot.retract_pos),
-    )
-    robot = make_controller("threshold", ctx, {})
-    human = SimulatedHuman(hp, Role.RECEIVER, obj=obj)
-    world = World(sc, robot, human, np.random.default_rng(1))
+    robot_seat, human_seat = world.seats["robot"], world.seats["human"]
+    robot, human = robot_seat.body, human_seat.body
+    arm, impedance = robot.arm, robot.impedance
     for _ in range(300):
         mujoco.mj_step(m, d)
+    t = float(d.time)
     contacts = sc.contacts.update(d)
-    world._push_sensors(float(d.time), contacts)
-    obs_r = world._robot_obs(float(d.time), ())
-    obs_h = world._human_obs(float(d.time), ())
-    robot.reset(obs_r)
-    human.reset(obs_h)
-    cmd_r = robot.step(obs_r)
-    cmd_h = human.step(obs_h)
+    world._push_sensors(t, contacts)
+    obs_r = robot.observe(t, ())
+    obs_h = human.observe(t, ())
+    robot_seat.party.reset(obs_r)
+    human_seat.party.reset(obs_h)
+    cmd_r = robot_seat.party.step(obs_r)
+    cmd_h = human_seat.party.step(obs_h)
+    s = arm.read_state()
+    state = (s.J, s.twist_tcp, s.p_world_tcp, s.q_world_tcp, cmd_r, s.bias, s.M, s.q, s.dq)
+    tau = impedance.torque(*state)
     rows = {
         "physics mj_step": lambda: mujoco.mj_step(m, d),
         "contacts.update": lambda: sc.contacts.update(d),
-        "robot Observation": lambda: world._robot_obs(float(d.time), ()),
-        "ThresholdController.step": lambda: robot.step(obs_r),
-        "impedance + gripper (apply_robot_command)": lambda: sc.apply_robot_command(cmd_r),
-        "SimulatedHuman.step": lambda: human.step(obs_h),
-        "HumanBody.apply": lambda: sc.apply_human_command(cmd_h),
+        "robot observe": lambda: robot.observe(t, ()),
+        "ThresholdController.step": lambda: robot_seat.party.step(obs_r),
+        "robot apply (impedance + gripper)": lambda: robot.apply(cmd_r),
+        "  Arm.read_state": arm.read_state,
+        "  ImpedanceController.torque": lambda: impedance.torque(*state),
+        "  Arm.set_torque": lambda: arm.set_torque(tau),
+        "Arm F/T reading and pose": lambda: (arm.ft_wrench_tool_on_arm(), arm.ft_pose()),
+        "SimulatedHuman.step": lambda: human_seat.party.step(obs_h),
+        "HumanBody.apply": lambda: human.apply(cmd_h),
     }
     out = {name: _median_us(fn) for name, fn in rows.items()}
     out["world loop per tick, threshold controller"] = _loop_us(None)

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from handoverkit import jit
+from handoverkit.errors import ConfigError
 from handoverkit.party import Command
 from handoverkit.runner import build_world
 from handoverkit.scenario import ScenarioConfig
@@ -230,7 +231,7 @@ def test_kernel_matches_reference_with_no_contacts_then_the_floor_then_a_collisi
 
 @needs_numba
 def test_kernel_matches_reference_on_random_contacts():
-    """Random geom pairs, dims, frames, positions, forces and efc addresses (some past the end)."""
+    """Random geom pairs (flexes too), dims, frames, positions, forces, efc addresses."""
     rng = np.random.default_rng(0)
     m, d = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
     box = m.body("box").id
@@ -256,8 +257,8 @@ def test_kernel_matches_reference_on_random_contacts():
         beyond = np.full(nefc + 6, 1e6)
         beyond[:nefc] = d.efc_force
         out = np.zeros_like(fast._out)
-        args = (beyond[:nefc], c.geom, c.frame, c.pos, c.dim, c.efc_address, d.xipos, box)
-        contacts._classify(*args, fast._table, out, fast._n_pad, 0.5)
+        fields = (c.geom, c.frame, c.pos, c.dim, c.efc_address)
+        contacts._classify(beyond[:nefc], fields, d.xipos, fast._table, out, fast._at)
         np.testing.assert_array_equal(
             out[:12], np.r_[want.wrench_on_object["a"], want.wrench_on_object["b"]]
         )
@@ -266,8 +267,8 @@ def test_kernel_matches_reference_on_random_contacts():
 
 
 @needs_numba
-def test_pad_tangential_norm_is_the_references_pow_to_the_last_bit():
-    """``x ** 0.5`` (libm pow) and an exactly rounded sqrt differ in the last bit (~0.1 % of x)."""
+def test_pad_tangential_norm_is_sqrt_to_the_last_bit_on_both_paths():
+    """Both paths take ``math.sqrt``, exactly rounded (``x ** 0.5`` may differ in the last bit)."""
     rng = np.random.default_rng(0)
     ab = rng.uniform(0.1, 10.0, size=(20000, 2))
     pick = [(a, b) for a, b in ab.tolist() if (a * a + b * b) ** 0.5 != math.sqrt(a * a + b * b)]
@@ -285,17 +286,23 @@ def test_pad_tangential_norm_is_the_references_pow_to_the_last_bit():
         d.efc_force[:3] = 0.0, a, b
         got = fast.update(d)
         _assert_same(got, ref.update(d))
-        assert got.pad_tangential_N["a"][0] == (a * a + b * b) ** 0.5
+        assert got.pad_tangential_N["a"][0] == math.sqrt(a * a + b * b)
 
 
 @needs_numba
-def test_pads_listed_by_another_party_keep_the_reference_loop():
+def test_a_pad_belongs_to_the_party_that_lists_it():
+    """Pads listed by the party that does not own them: the readings follow the listing."""
     m, d = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
     for _ in range(200):
         mujoco.mj_step(m, d)
     fast, ref = _pair(m, m.body("box").id, _box_parties(m, swapped_pads=True))
-    assert not fast._compiled
-    _assert_same(fast.update(d), ref.update(d))
+    assert fast._compiled
+    got = fast.update(d)
+    _assert_same(got, ref.update(d))
+    plain = ContactMonitor(m, m.body("box").id, _box_parties(m), compiled=False).update(d)
+    np.testing.assert_array_equal(got.pad_normal_N["a"], plain.pad_normal_N["b"])
+    np.testing.assert_array_equal(got.pad_tangential_N["b"], plain.pad_tangential_N["a"])
+    assert got.touching == plain.touching  # ownership, not the pads, says who holds the box
 
 
 @needs_numba
@@ -375,3 +382,114 @@ def test_views_that_moved_are_fetched_every_time():
         mujoco.mj_step(m, d1)
         _assert_same(fast.update(d1), ref.update(d1))
         assert fast._ncon == -1
+
+
+# -- the pads feel every contact ----------------------------------------------
+
+
+def _press_scene(lateral_N: float, press_N: float):
+    """A 0.1 kg pad pushed down onto the floor and sideways; a 1 kg box rests elsewhere."""
+    s = mujoco.MjSpec()
+    s.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    s.option.impratio = 10
+    s.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.1])
+    finger = s.worldbody.add_body(name="finger", pos=[0, 0, 0.011])
+    for axis, name in (([1, 0, 0], "x"), ([0, 0, 1], "z")):
+        finger.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis)
+        s.add_actuator(name=f"f{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    finger.add_geom(
+        name="pad", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.02, 0.02, 0.01], mass=0.1,
+        friction=[1.0, 0.005, 0.0001], condim=4,
+    )  # fmt: skip
+    box = s.worldbody.add_body(name="box", pos=[0.5, 0, 0.03])
+    box.add_freejoint()
+    box.add_geom(name="box", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03] * 3, mass=1.0)
+    m = s.compile()
+    d = mujoco.MjData(m)
+    d.ctrl[:] = lateral_N, -press_N  # sideways (below the friction limit), down
+    return m, d
+
+
+def _checked(m, body, parties, d) -> ContactState:
+    """The reference's state of ``d``, after checking the kernel's equals it (numba on)."""
+    want = ContactMonitor(m, body, parties, compiled=False).update(d)
+    if jit.ENABLED:
+        _assert_same(ContactMonitor(m, body, parties, compiled=True).update(d), want)
+    return want
+
+
+@pytest.mark.parametrize("compiled", [False, pytest.param(True, marks=needs_numba)])
+def test_a_pad_pressing_the_environment_reads_its_force(compiled):
+    """Newton: at rest the floor pushes the pad up by press + m g, friction balances the push."""
+    m, d = _press_scene(lateral_N=3.0, press_N=10.0)
+    for _ in range(1000):
+        mujoco.mj_step(m, d)
+    pad = m.geom("pad").id
+    mon = ContactMonitor(
+        m, m.body("box").id, [PartyGeoms("hand", frozenset({pad}), (pad,))], compiled=compiled
+    )
+    assert mon._compiled is compiled
+    st = mon.update(d)
+    assert abs(d.qvel[0]) < 1e-3  # friction holds the push (a soft contact creeps)
+    np.testing.assert_allclose(st.pad_normal_N["hand"], [10.0 + 0.1 * 9.81], rtol=1e-3)
+    np.testing.assert_allclose(st.pad_tangential_N["hand"], [3.0], rtol=1e-3)
+    # ground truth about the object is unchanged: the hand does not hold it
+    assert not st.touching["hand"] and not np.any(st.wrench_on_object["hand"])
+    assert st.object_on_environment  # the box on the floor
+    _assert_same(st, ContactMonitor(m, m.body("box").id, mon.parties, compiled=False).update(d))
+
+
+def test_pads_pressing_the_other_party_read_the_squeeze():
+    """Two parties' pads squeezed onto each other, nothing between them; one lists no pads."""
+    m, d = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    box = m.body("box").id
+    left, right = m.geom("pad_left").id, m.geom("pad_right").id
+    box_q = m.jnt_qposadr[m.body("box").jntadr[0]]
+    d.qpos[box_q : box_q + 3] = 0.5, 0.0, 0.03  # the box on the floor, away from the pads
+    d.qpos[:2] = 0.05  # faces touching
+    d.ctrl[:] = 4.0  # each finger pushes with 4 N
+    for _ in range(500):
+        mujoco.mj_step(m, d)
+    for parties in (
+        _box_parties(m),
+        [PartyGeoms("a", frozenset({left}), (left,)), PartyGeoms("b", frozenset({right}), ())],
+    ):
+        got = _checked(m, box, parties, d)
+        assert got.parties_collide and not any(got.touching.values())
+        np.testing.assert_allclose(got.pad_normal_N["a"], [4.0], rtol=1e-3)
+        np.testing.assert_allclose(got.pad_tangential_N["a"], [0.0], atol=1e-6)
+    assert got.pad_normal_N["b"].shape == (0,)
+
+
+def test_any_number_of_parties_with_any_names():
+    """Three parties; the floor is one of them, so the box resting on it is held, not dropped."""
+    m, d = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    d.ctrl[:] = -5.0  # open: the box falls onto the floor
+    for _ in range(800):
+        mujoco.mj_step(m, d)
+    left, right, floor = m.geom("pad_left").id, m.geom("pad_right").id, m.geom("floor").id
+    parties = [
+        PartyGeoms("right", frozenset({right}), (right,)),
+        PartyGeoms("left", frozenset({left}), (left,)),
+        PartyGeoms("human_a", frozenset({floor}), ()),
+    ]
+    got = _checked(m, m.body("box").id, parties, d)
+    assert list(got.touching) == ["right", "left", "human_a"]
+    assert got.touching == {"right": False, "left": False, "human_a": True}
+    assert not got.object_on_environment
+    np.testing.assert_allclose(got.wrench_on_object["human_a"][:3], [0, 0, 9.81], atol=0.05)
+
+
+@pytest.mark.parametrize(
+    ("parties", "match"),
+    [
+        ([PartyGeoms("a", frozenset({1}), ()), PartyGeoms("a", frozenset({2}), ())], "unique"),
+        ([PartyGeoms("a", frozenset({1}), ()), PartyGeoms("b", frozenset({1}), ())], "parties"),
+        ([PartyGeoms("a", frozenset({1}), (1,)), PartyGeoms("b", frozenset({2}), (1,))], "twice"),
+        ([PartyGeoms("a", frozenset({99}), ())], "geom 99"),
+    ],
+)
+def test_malformed_parties_raise_config_error(parties, match):
+    m, _ = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
+    with pytest.raises(ConfigError, match=match):
+        ContactMonitor(m, m.body("box").id, parties)

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from handoverkit.config import replace_from_dict
+from handoverkit.control import _impedance_kernel as _kernel
 from handoverkit.control.impedance import (
     GRAVITY_MPS2,
     ImpedanceController,
@@ -353,7 +354,7 @@ def test_law_equals_textbook_formula(arm, use_mass):
     tau = cartesian_impedance_torque(
         s.J, s.twist, s.p, s.q, p_d, q_d, twist_d, K, D, ff, s.bias,
         M=M, dq=s.qvel, q_joints=s.qpos, q_null=q_null, k_null=7.0, d_null=1.5,
-    )  # fmt: skip
+    ).tau  # fmt: skip
     x = np.concatenate([p_d - s.p, quat_error(q_d, s.q)])
     F = K * x + D * (twist_d - s.twist) + ff
     tau0 = 7.0 * (q_null - s.qpos) - 1.5 * s.qvel
@@ -384,9 +385,8 @@ def velocity_law(twist_d, alpha: float, weight_wrench, q_null=Q0):
     def law(s: ArmState) -> np.ndarray:
         return velocity_tracking_torque(
             s.J, s.twist, twist_d, K_d, alpha, weight_wrench, s.bias,
-            M=s.M, dq=s.qvel, q_joints=s.qpos, q_null=q_null,
-            k_null=10.0, d_null=2.0 * np.sqrt(10.0 * np.diag(s.M)),
-        )  # fmt: skip
+            M=s.M, dq=s.qvel, q_joints=s.qpos, q_null=q_null, k_null=10.0,  # d_null: critical
+        ).tau  # fmt: skip
 
     return law
 
@@ -475,7 +475,7 @@ def test_controller_matches_pure_law(arm):
         command.twist_target, command.stiffness, command.damping, command.wrench_ff, s.bias,
         M=s.M, dq=s.qvel, q_joints=s.qpos, q_null=Q0 + 0.1, k_null=8.0, d_null=1.2,
         regularization=params.regularization,
-    )  # fmt: skip
+    ).tau  # fmt: skip
     np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-9)
 
 
@@ -512,7 +512,14 @@ def test_zero_stiffness_command_is_velocity_tracking(arm):
         tau = ctrl.torque(s.J, s.twist, s.p, s.q, command, s.bias)
         assert ctrl.mode_ == "velocity"
         expected = velocity_tracking_torque(s.J, s.twist, twist_d, K_d, 1.0, weight, s.bias)
-        np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(tau, expected.tau, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(ctrl.damping_, K_d)
+        # ... which is the impedance law with zero stiffness and D = K_d
+        law = cartesian_impedance_torque(
+            s.J, s.twist, s.p, s.q, np.full(3, np.nan), np.full(4, np.nan), twist_d,
+            np.zeros(6), K_d, weight, s.bias,
+        )  # fmt: skip
+        np.testing.assert_array_equal(law.tau, expected.tau)
 
 
 def test_torque_and_rate_limits():
@@ -537,7 +544,7 @@ def test_torque_and_rate_limits():
     unlimited = cartesian_impedance_torque(
         J, np.zeros(6), p, np.array([1.0, 0, 0, 0]), np.zeros(3), np.array([1.0, 0, 0, 0]),
         np.zeros(6), command.stiffness, np.zeros(6), np.zeros(6), np.zeros(3),
-    )  # fmt: skip
+    ).tau  # fmt: skip
     assert np.abs(unlimited).max() > 5.0  # the limits did bind
     ctrl.reset(tau_prev=np.zeros(3))  # the rate limit now starts from zero torque
     tau = ctrl.torque(J, np.zeros(6), p, np.array([1.0, 0, 0, 0]), command, np.zeros(3))
@@ -641,10 +648,20 @@ def test_posture_task_without_joint_state_raises():
         cartesian_impedance_torque(**_args(), d_null=1.0)
     with pytest.raises(InputError, match="M expected shape"):
         cartesian_impedance_torque(**_args(), d_null=1.0, dq=np.zeros(7), M=np.eye(6))
+    with pytest.raises(InputError, match="both q_joints and dq"):
+        cartesian_impedance_torque(**_args(), d_null=1.0, dq=np.ones(7), M=np.eye(7))
     with pytest.raises(InputError, match="M expected finite"):
         cartesian_impedance_torque(
-            **_args(), d_null=1.0, dq=np.ones(7), M=np.full((7, 7), math.nan)
+            **_args(), d_null=1.0, dq=np.ones(7), q_joints=np.zeros(7), M=np.full((7, 7), math.nan)
         )
+    joints = {"q_joints": np.zeros(7), "dq": np.zeros(7)}
+    for gains, match in (
+        ({"k_null": -1.0}, "k_null"),
+        ({"d_null": math.nan}, "d_null"),
+        ({"damping_ratio": 0.0}, "damping_ratio"),
+    ):
+        with pytest.raises(InputError, match=match):
+            cartesian_impedance_torque(**_args(), **joints, **gains)
     with pytest.raises(InputError, match="singular"):
         nullspace_projector(np.zeros((6, 7)), regularization=0.0)
     with pytest.raises(InputError, match="regularization"):
@@ -777,9 +794,9 @@ def test_compiled_controller_equals_reference(arm, use_mass, posture, stiffness,
     fast, _, _ = _run_both(params, states, commands, use_mass=use_mass, posture=posture)
     assert fast.mode_ == ("impedance" if any(stiffness) else "velocity")
     if posture:
-        np.testing.assert_array_equal(fast._q_null, states[0].qpos)
+        np.testing.assert_array_equal(fast.q_null_, states[0].qpos)
     else:
-        assert fast._q_null is None
+        assert fast.q_null_ is None
 
 
 def test_compiled_controller_limits_equal_reference(arm):
@@ -881,7 +898,7 @@ def test_compiled_controller_raises_the_reference_errors():
             with pytest.raises(InputError) as info:
                 ctrl.torque(command=command, **args)
             messages.append(str(info.value))
-            q_nulls.append(None if ctrl._q_null is None else ctrl._q_null.copy())
+            q_nulls.append(ctrl.q_null_)
         assert messages[0] == messages[1]
         assert (q_nulls[0] is None) == (q_nulls[1] is None)
         if q_nulls[0] is not None:
@@ -900,4 +917,146 @@ def test_compiled_controller_switches_paths_without_losing_state(arm):
         twist = s.twist.tolist() if k in (0, 3) else s.twist  # ticks 0 and 3: the reference
         args = (s.J, twist, s.p, s.q, command, s.bias, s.M, s.qpos, s.qvel)
         np.testing.assert_allclose(fast.torque(*args), slow.torque(*args), rtol=1e-10, atol=1e-12)
-    np.testing.assert_array_equal(fast._q_null, states[0].qpos)
+    np.testing.assert_array_equal(fast.q_null_, states[0].qpos)
+
+
+# --------------------------------------------------------------------------- kernel vs reference
+
+
+def _random_tick(rng: np.random.Generator, n: int) -> dict:
+    """Inputs of one tick of the law: every optional part drawn present or absent."""
+    J = rng.normal(0.0, 0.5, (6, n))
+    A = rng.normal(0.0, 0.3, (n, n))
+    q = rng.normal(size=4)
+    q_d = rng.normal(size=4)
+    K = rng.uniform(0.0, 1000.0, 6) * (rng.random(6) < 0.8)
+    if rng.random() < 0.2:
+        K[:] = 0.0  # velocity tracking
+    posture = rng.random() < 0.7
+    return {
+        "J": J, "twist": rng.normal(0.0, 0.2, 6), "p": rng.normal(0.0, 0.5, 3),
+        "q": q / np.linalg.norm(q), "p_d": rng.normal(0.0, 0.5, 3),
+        "q_d": q_d / np.linalg.norm(q_d), "twist_d": rng.normal(0.0, 0.2, 6), "K": K,
+        "D": rng.uniform(0.0, 60.0, 6) if rng.random() < 0.4 else None,
+        "wrench_ff": rng.normal(0.0, 3.0, 6), "bias": rng.normal(0.0, 5.0, n),
+        "M": A @ A.T + np.diag(rng.uniform(0.1, 2.0, n)) if rng.random() < 0.7 else None,
+        "q_joints": rng.normal(0.0, 1.0, n) if posture else None,
+        "dq": rng.normal(0.0, 0.5, n) if posture else None,
+        "q_null": rng.normal(0.0, 1.0, n) if posture and rng.random() < 0.6 else None,
+        "k_null": float(rng.uniform(0.0, 20.0)) if posture else 0.0,
+        "d_null": float(rng.uniform(0.0, 3.0)) if posture and rng.random() < 0.4 else None,
+        "damping_ratio": float(rng.uniform(0.3, 1.5)),
+        "velocity_gain": rng.uniform(1.0, 100.0, 6),
+        "regularization": float(rng.choice([1e-4, 1e-3, 1e-2])),
+        "torque_limits": rng.uniform(1.0, 30.0, n) if rng.random() < 0.5 else None,
+        "tau_prev": rng.normal(0.0, 10.0, n) if rng.random() < 0.5 else None,
+        "max_torque_step": float(rng.uniform(0.1, 5.0)) if rng.random() < 0.5 else None,
+    }  # fmt: skip
+
+
+def _kernel_tick(x: dict) -> tuple[int, np.ndarray, dict]:
+    """``x`` packed as ``_impedance_kernel.LAYOUT`` says, through the kernel."""
+    n = x["J"].shape[1]
+    lay = _kernel.LAYOUT
+    at = lay.offsets(n=n)
+    state = np.zeros(lay.size("state", n=n))
+    params = np.zeros(lay.size("params", n=n))
+    for name, value in lay.views("state", state, at, n=n).items():
+        if x[name] is None:
+            at[lay.index(name)] = -1  # absent
+        else:
+            value[...] = x[name]
+    v = lay.views("params", params, at, n=n)
+    v["zeta"][...] = x["damping_ratio"]
+    v["eps"][...] = x["regularization"]
+    v["k_null"][...] = x["k_null"]
+    v["d_null"][...] = -1.0 if x["d_null"] is None else x["d_null"]
+    v["dtau"][...] = -1.0 if x["max_torque_step"] is None else x["max_torque_step"]
+    v["kv"][:] = x["velocity_gain"]
+    for flag, name, source in (
+        ("has_q_null", "q_null", "q_null"), ("has_prev", "tau_prev", "tau_prev")
+    ):  # fmt: skip
+        if x[source] is not None:
+            v[name][:] = x[source]
+            v[flag][...] = 1.0
+    if x["torque_limits"] is None:
+        at[lay.index("tau_lim")] = -1
+    else:
+        v["tau_lim"][:] = x["torque_limits"]
+    D = np.zeros(0) if x["D"] is None else x["D"]
+    command = (x["K"], D, x["wrench_ff"], x["twist_d"], x["p_d"], x["q_d"])
+    tau = np.empty(n)
+    status = _kernel.impedance_tick(state, params, at, command, tau)
+    return status, tau, v
+
+
+def test_kernel_equals_the_reference_law_on_random_inputs():
+    """The compiled twin against cartesian_impedance_torque: 400 seeded ticks, every option."""
+    rng = np.random.default_rng(20)
+    seen = set()
+    for k in range(400):
+        x = _random_tick(rng, n=(7, 6, 9, 7)[k % 4])
+        ref = cartesian_impedance_torque(**x)
+        status, tau, v = _kernel_tick(x)
+        assert status == (_kernel.IMPEDANCE if x["K"].any() else _kernel.VELOCITY)
+        np.testing.assert_allclose(tau, ref.tau, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(v["D"], ref.damping, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(v["lam"], ref.lambda_diag, rtol=1e-10, equal_nan=True)
+        # what the controller keeps: the posture target (its first tick) and the torque
+        if x["q_joints"] is not None:
+            want = x["q_joints"] if x["q_null"] is None else x["q_null"]
+            np.testing.assert_array_equal(v["q_null"], want)
+        if x["max_torque_step"] is not None:
+            np.testing.assert_array_equal(v["tau_prev"], tau)
+        seen.add((x["M"] is None, x["q_joints"] is None, x["D"] is None, bool(x["K"].any())))
+        seen.add(("limits", x["torque_limits"] is None, x["tau_prev"] is None))
+    assert len(seen) == 16 + 4  # every combination of the options came up
+
+
+@pytest.mark.parametrize(
+    ("change", "value"),
+    [
+        ("K", -np.ones(6)),
+        ("D", -np.ones(6)),
+        ("q", np.array([1.0, 0.1, 0.0, 0.0])),  # not unit
+        ("q_d", np.full(4, np.nan)),
+        ("twist", np.full(6, np.inf)),
+        ("M", -np.eye(7)),  # not positive definite
+    ],
+)
+def test_kernel_falls_back_where_the_reference_raises(change, value):
+    x = _random_tick(np.random.default_rng(21), n=7)
+    x["K"] = np.full(6, 100.0)
+    x["q_joints"], x["dq"], x["max_torque_step"] = np.zeros(7), np.zeros(7), 1.0
+    x[change] = value
+    status, _, v = _kernel_tick(x)
+    assert status == _kernel.FALLBACK
+    assert v["has_q_null"] == 0.0 or x["q_null"] is not None  # nothing stored
+    with pytest.raises(InputError):
+        cartesian_impedance_torque(**x)
+
+
+def test_controller_takes_the_arm_state_buffer_without_a_copy():
+    """ArmState's arrays are views of one buffer: the kernel reads that buffer itself."""
+    arm_mod = pytest.importorskip("handoverkit.sim.arm")
+    panda = pytest.importorskip("handoverkit.sim.panda")
+    model, handles = panda.build_panda()
+    data = mujoco.MjData(model)
+    arm = arm_mod.Arm(model, data, handles)
+    arm.set_q(np.array(handles.q_home))
+    params = ImpedanceParams(torque_limits=handles.torque_limits_Nm, max_torque_rate=5000.0)
+    fast = ImpedanceController(params, compiled=True)
+    slow = ImpedanceController(params, compiled=False)
+    p0, q0 = arm.tcp_pose()
+    command = params.command(p0 + np.array([0.05, 0.0, -0.03]), rotated(q0, [0.0, 0.2, 0.0]))
+    for _ in range(200):
+        mujoco.mj_step1(model, data)
+        s = arm.read_state()
+        args = (s.J, s.twist_tcp, s.p_world_tcp, s.q_world_tcp, command, s.bias, s.M, s.q, s.dq)
+        tau = fast.torque(*args)
+        np.testing.assert_allclose(tau, slow.torque(*args), rtol=1e-10, atol=1e-10)
+        arm.set_torque(tau)
+        mujoco.mj_step2(model, data)
+    packer = fast._packer
+    assert not packer._copy and packer._vector.base is arm._state_buf  # no copy
+    assert fast.mode_ == slow.mode_ == "impedance"

@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from handoverkit import jit
 from handoverkit.control.gripper import GripperController
 from handoverkit.errors import ConfigError, InputError, NotAvailableError, PhysicsError
 from handoverkit.sim.arm import Arm, ft_wrench_tool_on_arm
@@ -474,9 +475,9 @@ def test_read_state_equals_the_per_quantity_methods(panda, step_first):
     box.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03, 0.03, 0.03], mass=0.5)
     model = spec.compile()
     data = mujoco.MjData(model)
-    fast = Arm(model, data, handles, compiled=True)
+    fast = Arm(model, data, handles, compiled=True, span=True)
     slow = Arm(model, data, handles, compiled=False)
-    assert fast._span is not None  # the gather kernel runs, not the fallback
+    assert fast.uses_span and not slow.uses_span  # the gather kernel runs, not the fallback
     rng = np.random.default_rng(0)
     for _ in range(25):
         _random_motion(model, data, rng)
@@ -498,11 +499,56 @@ def test_read_state_equals_the_per_quantity_methods(panda, step_first):
     assert fast.read_state() is fast.read_state()  # one state object, refilled
 
 
+_STATE_FIELDS = (
+    "p_world_tcp", "q_world_tcp", "twist_tcp", "J", "M", "bias", "q", "dq", "finger_q",
+    "finger_dq",
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_read_state_through_the_span_equals_the_per_quantity_calls(panda, compiled):
+    """span=True (one view of MjData's buffer) and span=False (mj_jacSite, mj_fullM...)."""
+    model, handles = panda
+    data = mujoco.MjData(model)
+    through_span = Arm(model, data, handles, compiled=compiled, span=True)
+    through_calls = Arm(model, data, handles, compiled=compiled, span=False)
+    assert through_span.uses_span and not through_calls.uses_span
+    rng = np.random.default_rng(4)
+    for k in range(20):
+        _random_motion(model, data, rng)
+        if k % 2:
+            mujoco.mj_step1(model, data)
+        a, b = through_span.read_state(), through_calls.read_state()
+        for name in _STATE_FIELDS:
+            np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-12)
+        assert np.any(a.dq) and np.any(a.finger_dq)  # a state that moves, not zeros
+
+
+def test_read_state_uses_the_span_only_on_verified_mujoco_versions(panda, monkeypatch):
+    import handoverkit.sim.arm as arm_mod
+
+    assert arm_mod.span_verified("4.0.1") and arm_mod.span_verified("4.1.0")
+    assert not arm_mod.span_verified("5.0.0") and not arm_mod.span_verified("3.3.7")
+    model, handles = panda
+    data = mujoco.MjData(model)
+    default = Arm(model, data, handles)
+    assert default.uses_span == (jit.ENABLED and arm_mod.span_verified())
+    monkeypatch.setattr(arm_mod, "SPAN_VERIFIED_MUJOCO", ())  # as on an unverified version
+    unverified = Arm(model, data, handles, compiled=True)
+    assert not unverified.uses_span  # the per-quantity calls
+    asked = Arm(model, data, handles, compiled=True, span=True)
+    assert asked.uses_span  # a test of a new version can still ask for the span
+    _random_motion(model, data, np.random.default_rng(5))
+    a, b = asked.read_state(), unverified.read_state()
+    for name in _STATE_FIELDS:
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-12)
+
+
 def test_read_state_quaternion_is_mju_mat2quat_on_every_branch(panda):
     """The in-kernel mat2Quat takes each of MuJoCo's four branches with the same result."""
     model, handles = panda
     data = mujoco.MjData(model)
-    arm = Arm(model, data, handles, compiled=True)
+    arm = Arm(model, data, handles, compiled=True, span=True)
     arm.set_q(np.array(PANDA_Q_HOME))
     tcp = model.site(handles.tcp_site).id
     rng = np.random.default_rng(1)
@@ -533,7 +579,7 @@ def test_read_state_without_a_hand_and_with_gaps_in_the_dofs():
     handles = add_panda(spec, hand=None)
     model = spec.compile()
     data = mujoco.MjData(model)
-    fast = Arm(model, data, handles, compiled=True)
+    fast = Arm(model, data, handles, compiled=True, span=True)
     slow = Arm(model, data, handles, compiled=False)
     rng = np.random.default_rng(2)
     data.qpos[7:14] = _random_q(rng)

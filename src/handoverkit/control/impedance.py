@@ -1,9 +1,11 @@
-"""Cartesian impedance and velocity-tracking torque laws for a torque-controlled arm.
+"""The Cartesian impedance law of a torque-controlled arm, and the controller that runs it.
 
-Two laws turn a Cartesian command into joint torques ``tau`` (shape ``(n,)``,
-N m). Both are pure functions of arrays; :class:`ImpedanceController` is the
-small stateful object that runs one of them per 1 kHz tick from a
-:class:`~handoverkit.party.Command`.
+One law turns a Cartesian command into joint torques ``tau`` (shape ``(n,)``,
+N m): :func:`cartesian_impedance_torque`, a pure function of arrays and the
+numpy reference. :class:`ImpedanceController` is the small stateful object
+that runs it once per 1 kHz tick from a :class:`~handoverkit.party.Command`
+(holding the posture target and the last torque between ticks); its compiled
+path is the law's twin in :mod:`handoverkit.control._impedance_kernel`.
 
 **Cartesian impedance** (seed 001 section 2.1, eq. 2-4, after Albu-Schaeffer
 et al. 2003)::
@@ -44,12 +46,14 @@ of the seeds and is left to ``w_ff`` (a caller may pass
 
     tau = J^T (K_d (xdot_d - xdot) + alpha g) + b(q, qdot) + N^T tau_0
 
-where ``alpha g`` is the share ``alpha`` of the object's *support* wrench
-``[0, 0, m g, 0, 0, 0]`` (pointing up: the force the hand must exert to carry
-the object; :func:`weight_support_wrench`) that the robot carries. The seed's
-``tau_ext`` is read as the compensation torques of the robot's low level,
-``b(q, qdot)`` here. It is the impedance law with ``K = 0``,
-``D = K_d`` and ``w_ff = alpha g``.
+is the same law with its own gains: zero stiffness, ``D = K_d`` damping on
+the velocity error and ``w_ff = alpha g``, the share ``alpha`` of the
+object's *support* wrench ``[0, 0, m g, 0, 0, 0]`` (pointing up: the force
+the hand must exert to carry the object; :func:`weight_support_wrench`) that
+the robot carries. The seed's ``tau_ext`` is read as the compensation torques
+of the robot's low level, ``b(q, qdot)`` here. :func:`velocity_tracking_torque`
+calls :func:`cartesian_impedance_torque` with those gains; a command with zero
+stiffness does the same in the controller.
 
 **Default damping, and why.** ``D = None`` means critically damped per axis::
 
@@ -57,30 +61,37 @@ the object; :func:`weight_support_wrench`) that the robot carries. The seed's
 
 with ``Lambda_ii`` the diagonal of the operational-space inertia, the mass
 (inertia) felt along task axis ``i`` while the other task axes are held by
-their own springs. The libfranka example ``cartesian_impedance_control.cpp``
-uses ``D = 2 sqrt(K)`` (with ``K`` = 150 N/m, 10 N m/rad), i.e. unit apparent
-mass. On a Panda-sized arm the translational ``Lambda_ii`` is several kg
-(4-7 kg on the 7-DoF arm of ``tests/test_impedance.py``) and the rotational one
-0.01-0.2 kg m^2, so unit mass gives a translational damping ratio of about
-``1 / sqrt(Lambda_ii)`` = 0.4-0.5 (17 % overshoot in that test) and a
-rotational one of 2-10, which with a torque updated explicitly every 1 ms
-breaks the stability bound ``D dt / Lambda < 2`` at the seed 001 stiffness
-(``D = 20`` N m s/rad on 0.01 kg m^2: the test arm diverges). With
-``Lambda_ii`` the same arm steps without overshoot in translation and under
-2 % in rotation. ``Lambda_ii`` ignores the off-diagonal coupling of
-``Lambda``; the exact modal design of Albu-Schaeffer et al. (2003, "double
-diagonalisation") needs a 6x6 generalised eigenproblem per tick. Without a
-mass matrix the unit-mass rule of the Franka example is the fallback
-(:func:`critical_damping`). Near a singularity ``Lambda`` grows without bound;
-:func:`task_inertia` regularises ``J M^-1 J^T + eps I``, which caps it at
-``1 / eps``.
+their own springs, and, on an axis with ``K_i = 0``, the velocity gain
+``K_d,i`` of seed 000 V-B. The libfranka example
+``cartesian_impedance_control.cpp`` uses ``D = 2 sqrt(K)`` (with ``K`` = 150
+N/m, 10 N m/rad), i.e. unit apparent mass. On a Panda-sized arm the
+translational ``Lambda_ii`` is several kg (4-7 kg on the 7-DoF arm of
+``tests/test_impedance.py``) and the rotational one 0.01-0.2 kg m^2, so unit
+mass gives a translational damping ratio of about ``1 / sqrt(Lambda_ii)`` =
+0.4-0.5 (17 % overshoot in that test) and a rotational one of 2-10, which
+with a torque updated explicitly every 1 ms breaks the stability bound ``D dt
+/ Lambda < 2`` at the seed 001 stiffness (``D = 20`` N m s/rad on 0.01 kg m^2:
+the test arm diverges). With ``Lambda_ii`` the same arm steps without
+overshoot in translation and under 2 % in rotation. ``Lambda_ii`` ignores the
+off-diagonal coupling of ``Lambda``; the exact modal design of Albu-Schaeffer
+et al. (2003, "double diagonalisation") needs a 6x6 generalised eigenproblem
+per tick. Without a mass matrix the unit-mass rule of the Franka example is
+the fallback (:func:`critical_damping`). Near a singularity ``Lambda`` grows
+without bound; :func:`task_inertia` regularises ``J M^-1 J^T + eps I``, which
+caps it at ``1 / eps``.
 
-**Speed.** :class:`ImpedanceController` runs every 1 ms. Its numpy path is the
-reference; with ``compiled`` (the default where numba imports) one numba
-kernel (:mod:`handoverkit.control._impedance_kernel`) computes the same tick,
-equal to rounding (it factors ``M`` and the Schur complement by Cholesky where
-the reference solves the KKT system by LU), and any input it does not take
-goes to the reference, so errors and their messages are the reference's.
+**Limits.** The torque is clipped to ``+-torque_limits`` and then its change
+from the last torque to ``+-max_torque_step`` (the ``saturateTorqueRate`` of
+the Franka examples), in that order.
+
+**Speed.** :class:`ImpedanceController` runs every 1 ms. Its numpy path calls
+the reference; with ``compiled`` (the default where numba imports) one numba
+kernel computes the same tick, equal to rounding (it factors ``M`` and the
+Schur complement by Cholesky where the reference solves the KKT system by
+LU). The kernel takes the arm's state as one packed vector (the
+:class:`~handoverkit.sim.arm.ArmState` buffer itself when the arrays are its
+views: no copy; :class:`handoverkit.jit.Packer`), and any input it does not
+take goes to the reference, so errors and their messages are the reference's.
 
 Frames and units: positions m, quaternions ``(w, x, y, z)`` world-from-body,
 twists ``[v; omega]`` (m/s, rad/s) and wrenches ``[f; tau]`` (N, N m) in the
@@ -91,8 +102,9 @@ velocities to that twist (MuJoCo's ``mj_jacSite`` rows ``[jacp; jacr]``).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import cast
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -106,9 +118,11 @@ from handoverkit.spatial import cross3, quat_error
 
 __all__ = [
     "DEFAULT_REGULARIZATION",
+    "DEFAULT_VELOCITY_GAIN",
     "GRAVITY_MPS2",
     "ImpedanceController",
     "ImpedanceParams",
+    "ImpedanceTorque",
     "cartesian_impedance_torque",
     "critical_damping",
     "nullspace_projector",
@@ -122,6 +136,9 @@ GRAVITY_MPS2 = 9.81
 
 DEFAULT_REGULARIZATION = 1e-4
 """Default ``eps`` added to ``J M^-1 J^T`` (1/kg, 1/(kg m^2)) or ``J J^T``."""
+
+DEFAULT_VELOCITY_GAIN = (100.0, 100.0, 100.0, 3.0, 3.0, 3.0)
+"""Default ``K_d`` of seed 000 V-B, N s/m and N m s/rad (see :class:`ImpedanceParams`)."""
 
 
 # --------------------------------------------------------------------------- checks
@@ -158,19 +175,7 @@ def _mass(where: str, M: npt.ArrayLike, n: int) -> np.ndarray:
     return arr
 
 
-_ABSENT = np.zeros(0)  # the kernel's "None" for a vector argument
-_ABSENT2 = np.zeros((0, 0))  # ... and for a matrix
-# The kernel's arm-state arguments (J, twist, p, q, bias, M, q_joints, dq): as the
-# caller gave them, and as the kernel takes them (numba checks the types at each call).
-_ArmStateIn = tuple[
-    npt.ArrayLike, npt.ArrayLike, npt.ArrayLike, npt.ArrayLike,
-    npt.ArrayLike, npt.ArrayLike, npt.ArrayLike, npt.ArrayLike,
-]  # fmt: skip
-_ArmState = tuple[
-    np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-    np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-]  # fmt: skip
-_F64 = np.dtype(np.float64)
+_ABSENT = np.zeros(0)  # the kernel's "no damping in the command"
 
 
 def _raise_nonfinite(where: str, named: tuple[tuple[str, object], ...]) -> None:
@@ -278,7 +283,7 @@ class ImpedanceParams:
     stiffness: tuple[float, ...] = (1000.0, 1000.0, 1000.0, 100.0, 100.0, 100.0)  # N/m, N m/rad
     damping: tuple[float, ...] | None = None  # N s/m, N m s/rad; None = critical
     damping_ratio: float = 1.0  # 1
-    velocity_gain: tuple[float, ...] = (100.0, 100.0, 100.0, 3.0, 3.0, 3.0)  # N s/m, N m s/rad
+    velocity_gain: tuple[float, ...] = DEFAULT_VELOCITY_GAIN  # N s/m, N m s/rad
     nullspace_stiffness: float = 10.0  # N m/rad
     nullspace_damping: float | None = None  # N m s/rad; None = critical
     q_nullspace: tuple[float, ...] | None = None  # rad
@@ -507,42 +512,323 @@ def critical_damping(
     return (2.0 * damping_ratio) * np.sqrt(K * m)
 
 
-def _gain_on(gain: float | npt.ArrayLike) -> bool:
-    """Whether a scalar-or-array gain is non-zero anywhere (fast for floats)."""
-    if isinstance(gain, int | float):
-        return gain != 0.0
-    return bool(np.any(gain))
+# --------------------------------------------------------------------------- the law
 
 
-def _posture_torque(
+class ImpedanceTorque(NamedTuple):
+    """What :func:`cartesian_impedance_torque` returns.
+
+    Attributes:
+        tau: joint torques ``(n,)``, N m, after the limits.
+        damping: the damping ``D`` used ``(6,)``, N s/m and N m s/rad (the
+            given one, or the default rule's).
+        lambda_diag: diagonal of ``Lambda`` ``(6,)``, kg and kg m^2; NaN
+            without a mass matrix.
+    """
+
+    tau: np.ndarray
+    damping: np.ndarray
+    lambda_diag: np.ndarray
+
+
+# Each input as the caller knows it, for the error messages: the law's own
+# parameter names, and the controller's (its command's fields).
+_LAW_NAMES: Mapping[str, str] = {
+    k: k
+    for k in (
+        "twist", "p", "q", "p_d", "q_d", "twist_d", "K", "D", "wrench_ff", "bias",
+        "q_joints", "dq", "q_null", "velocity_gain", "torque_limits", "tau_prev",
+    )
+}  # fmt: skip
+_CONTROLLER_NAMES: Mapping[str, str] = {
+    **_LAW_NAMES,
+    "K": "command.stiffness",
+    "D": "command.damping",
+    "wrench_ff": "command.wrench_ff",
+    "twist_d": "command.twist_target",
+    "p_d": "command.p_world_target",
+    "q_d": "command.q_world_target",
+    "velocity_gain": "params.velocity_gain",
+    "torque_limits": "params.torque_limits",
+}
+_VELOCITY_NAMES: Mapping[str, str] = {
+    **_LAW_NAMES,
+    "D": "K_d",
+    "wrench_ff": "alpha * object_weight_wrench",
+}
+_NO_POSITION = np.zeros(3)  # p, p_d of the velocity-tracking law: unused with K = 0
+_NO_ROTATION = np.array([1.0, 0.0, 0.0, 0.0])
+_NO_STIFFNESS = np.zeros(6)
+_EYE6 = np.eye(6)
+
+
+def cartesian_impedance_torque(
+    J: npt.ArrayLike,
+    twist: npt.ArrayLike,
+    p: npt.ArrayLike,
+    q: npt.ArrayLike,
+    p_d: npt.ArrayLike,
+    q_d: npt.ArrayLike,
+    twist_d: npt.ArrayLike,
+    K: npt.ArrayLike,
+    D: npt.ArrayLike | None,
+    wrench_ff: npt.ArrayLike,
+    bias: npt.ArrayLike,
+    *,
+    M: npt.ArrayLike | None = None,
+    q_joints: npt.ArrayLike | None = None,
+    dq: npt.ArrayLike | None = None,
+    q_null: npt.ArrayLike | None = None,
+    k_null: float = 0.0,
+    d_null: float | None = None,
+    damping_ratio: float = 1.0,
+    velocity_gain: npt.ArrayLike = DEFAULT_VELOCITY_GAIN,
+    regularization: float = DEFAULT_REGULARIZATION,
+    torque_limits: npt.ArrayLike | None = None,
+    tau_prev: npt.ArrayLike | None = None,
+    max_torque_step: float | None = None,
+) -> ImpedanceTorque:
+    """Cartesian impedance torque, seed 001 eq. 2-4 without inertial shaping (the reference).
+
+    ``tau = J^T (K x~ + D (twist_d - twist) + wrench_ff) + bias + N^T tau_0``,
+    ``x~ = [p_d - p; quat_error(q_d, q)]``,
+    ``tau_0 = k_null (q_null - q_joints) - d_null dq``, then the limits (see
+    the module docstring). With ``K = 0`` it is the velocity-tracking law of
+    seed 000 V-B (:func:`velocity_tracking_torque`); ``p``, ``q``, ``p_d``
+    and ``q_d`` are then not read.
+
+    Args:
+        J: end-effector Jacobian ``(6, n)``, rows ``[linear; angular]``, world frame.
+        twist: measured twist ``[v; omega]`` ``(6,)``, m/s, rad/s (``J dq``).
+        p: end-effector position ``(3,)``, m.
+        q: end-effector orientation ``(w, x, y, z)`` ``(4,)``, unit.
+        p_d: attractor position ``(3,)``, m.
+        q_d: attractor orientation ``(4,)``, unit.
+        twist_d: desired twist ``(6,)``.
+        K: diagonal stiffness ``(6,)``, N/m, N m/rad, >= 0.
+        D: diagonal damping ``(6,)``, N s/m, N m s/rad, >= 0; ``None`` for
+            ``2 zeta sqrt(K_i Lambda_ii)`` (unit mass without ``M``) and
+            ``velocity_gain`` on the axes with ``K_i = 0``.
+        wrench_ff: feed-forward wrench ``(6,)``, N, N m.
+        bias: gravity and Coriolis torques ``C qdot + g`` ``(n,)``, N m
+            (MuJoCo ``qfrc_bias``).
+        M: mass matrix ``(n, n)``, kg m^2: ``Lambda`` for the default damping
+            and the dynamically consistent projector; ``None`` uses unit mass
+            and the static (pseudo-inverse) projector.
+        q_joints: joint positions ``(n,)``, rad; with ``dq``, the posture
+            task runs (both or neither).
+        dq: joint velocities ``(n,)``, rad/s.
+        q_null: posture target ``(n,)``, rad; ``None`` holds ``q_joints``.
+        k_null: posture stiffness, N m/rad, >= 0.
+        d_null: posture damping, N m s/rad; ``None`` for
+            ``2 zeta sqrt(k_null M_jj)`` per joint (``M_jj = 1`` without ``M``).
+        damping_ratio: ``zeta`` of the default damping rules, > 0.
+        velocity_gain: ``K_d`` ``(6,)`` of the default rule on axes with ``K_i = 0``.
+        regularization: ``eps`` of ``J M^-1 J^T + eps I`` (see :func:`task_inertia`).
+        torque_limits: symmetric limits ``(n,)``, N m, or ``None``.
+        tau_prev: the last torque ``(n,)``, N m, or ``None``: the start of the rate limit.
+        max_torque_step: largest change from ``tau_prev``, N m, or ``None``.
+
+    Returns:
+        The torque, the damping used and ``Lambda``'s diagonal.
+
+    Raises:
+        InputError: a wrong shape, a negative gain, a non-unit quaternion, a
+            non-finite input, or only one of ``q_joints`` and ``dq``.
+    """
+    return _impedance_law(
+        "cartesian_impedance_torque", _LAW_NAMES, J, twist, p, q, p_d, q_d, twist_d, K, D,
+        wrench_ff, bias, M, q_joints, dq, q_null, k_null, d_null, damping_ratio,
+        velocity_gain, regularization, torque_limits, tau_prev, max_torque_step,
+    )  # fmt: skip
+
+
+def velocity_tracking_torque(
+    J: npt.ArrayLike,
+    twist: npt.ArrayLike,
+    twist_d: npt.ArrayLike,
+    K_d: npt.ArrayLike,
+    alpha: float,
+    object_weight_wrench: npt.ArrayLike,
+    bias: npt.ArrayLike,
+    *,
+    M: npt.ArrayLike | None = None,
+    q_joints: npt.ArrayLike | None = None,
+    dq: npt.ArrayLike | None = None,
+    q_null: npt.ArrayLike | None = None,
+    k_null: float = 0.0,
+    d_null: float | None = None,
+    damping_ratio: float = 1.0,
+    regularization: float = DEFAULT_REGULARIZATION,
+) -> ImpedanceTorque:
+    """Velocity-tracking impedance torque of seed 000 section V-B: the impedance law with its gains.
+
+    ``tau = J^T (K_d (twist_d - twist) + alpha * object_weight_wrench) + bias + N^T tau_0``:
+    :func:`cartesian_impedance_torque` with ``K = 0``, ``D = K_d`` and
+    ``wrench_ff = alpha * object_weight_wrench``.
+
+    Args:
+        J: end-effector Jacobian ``(6, n)``.
+        twist: measured twist ``(6,)``, m/s, rad/s.
+        twist_d: desired twist ``(6,)`` (e.g. from the coupled DS, seed 000 eq. 8-9).
+        K_d: diagonal velocity-tracking gain ``(6,)``, N s/m, N m s/rad.
+        alpha: load share the robot carries, in ``[0, 1]`` (seed 000 eq. 7).
+        object_weight_wrench: wrench that holds the whole object,
+            ``[0, 0, m g, 0, 0, 0]`` (up; :func:`weight_support_wrench`), ``(6,)``.
+        bias: gravity and Coriolis torques ``(n,)``, N m.
+        M, q_joints, dq, q_null, k_null, d_null, damping_ratio, regularization:
+            the null-space posture task, as in :func:`cartesian_impedance_torque`.
+
+    Returns:
+        The torque, ``K_d`` and ``Lambda``'s diagonal.
+
+    Raises:
+        InputError: wrong shapes, non-finite input, ``alpha`` outside ``[0, 1]``.
+    """
+    where = "velocity_tracking_torque"
+    a = float(alpha)
+    if not 0.0 <= a <= 1.0:  # NaN fails too
+        raise InputError(f"{where}: alpha expected a load share in [0, 1], got {alpha!r}")
+    w_obj = _vec(where, "object_weight_wrench", object_weight_wrench, 6)
+    return _impedance_law(
+        where, _VELOCITY_NAMES, J, twist, _NO_POSITION, _NO_ROTATION, _NO_POSITION,
+        _NO_ROTATION, twist_d, _NO_STIFFNESS, K_d, a * w_obj, bias, M, q_joints, dq, q_null,
+        k_null, d_null, damping_ratio, DEFAULT_VELOCITY_GAIN, regularization, None, None, None,
+    )  # fmt: skip
+
+
+def _impedance_law(
     where: str,
-    n: int,
+    names: Mapping[str, str],
+    J: npt.ArrayLike,
+    twist: npt.ArrayLike,
+    p: npt.ArrayLike,
+    q: npt.ArrayLike,
+    p_d: npt.ArrayLike,
+    q_d: npt.ArrayLike,
+    twist_d: npt.ArrayLike,
+    K: npt.ArrayLike,
+    D: npt.ArrayLike | None,
+    wrench_ff: npt.ArrayLike,
+    bias: npt.ArrayLike,
+    M: npt.ArrayLike | None,
     q_joints: npt.ArrayLike | None,
     dq: npt.ArrayLike | None,
     q_null: npt.ArrayLike | None,
-    k_null: float | npt.ArrayLike,
-    d_null: float | npt.ArrayLike,
-) -> np.ndarray | None:
-    """``tau_0 = k_null (q_null - q) - d_null dq``, or ``None`` when both gains are zero."""
-    use_k = _gain_on(k_null)
-    use_d = _gain_on(d_null)
-    if not (use_k or use_d):
-        return None
-    if use_k:
-        if q_joints is None or q_null is None:
-            raise InputError(f"{where}: k_null > 0 needs q_joints and q_null, shape ({n},)")
-        tau0 = k_null * (_vec(where, "q_null", q_null, n) - _vec(where, "q_joints", q_joints, n))
-        if not use_d:
-            return tau0
-    if dq is None:
-        raise InputError(f"{where}: d_null > 0 needs dq, shape ({n},)")
-    damp = cast(np.ndarray, d_null * _vec(where, "dq", dq, n))
-    return tau0 - damp if use_k else -damp
+    k_null: float,
+    d_null: float | None,
+    damping_ratio: float,
+    velocity_gain: npt.ArrayLike,
+    regularization: float,
+    torque_limits: npt.ArrayLike | None,
+    tau_prev: npt.ArrayLike | None,
+    max_torque_step: float | None,
+) -> ImpedanceTorque:
+    """The body of :func:`cartesian_impedance_torque`; errors name inputs as ``names`` says."""
+    J = _jac(where, J)
+    n = J.shape[1]
+    twist = _vec(where, names["twist"], twist, 6)
+    bias = _vec(where, names["bias"], bias, n)
+    K = _vec(where, names["K"], K, 6)
+    wrench_ff = _vec(where, names["wrench_ff"], wrench_ff, 6)
+    twist_d = _vec(where, names["twist_d"], twist_d, 6)
+    K_list = K.tolist()
+    if min(K_list) < 0.0:
+        raise InputError(f"{where}: {names['K']} expected >= 0 on every axis, got {K!r}")
+    if D is not None:
+        D = _vec(where, names["D"], D, 6)
+        if (D < 0.0).any():
+            raise InputError(f"{where}: {names['D']} expected >= 0 on every axis, got {D!r}")
+    if M is not None:
+        M = _mass(where, M, n)
+    eps = _regularization(where, regularization)
+    zeta = float(damping_ratio)
+    if not (math.isfinite(zeta) and zeta > 0.0):
+        raise InputError(f"{where}: damping_ratio expected a finite value > 0, got {zeta!r}")
+    if not (math.isfinite(k_null) and k_null >= 0.0):
+        raise InputError(f"{where}: k_null expected a finite value >= 0, got {k_null!r}")
+    if d_null is not None and not (math.isfinite(d_null) and d_null >= 0.0):
+        raise InputError(f"{where}: d_null expected a finite value >= 0 or None, got {d_null!r}")
+    if (q_joints is None) != (dq is None):
+        raise InputError(
+            f"{where}: the posture task needs both {names['q_joints']} and {names['dq']} "
+            f"(shape ({n},)), or neither"
+        )
+    if q_joints is None and (k_null != 0.0 or (d_null is not None and d_null != 0.0)):
+        raise InputError(
+            f"{where}: k_null or d_null > 0 needs {names['q_joints']} and {names['dq']}, "
+            f"shape ({n},)"
+        )
+    stiff = any(K_list)  # else velocity tracking: the pose is not read
+
+    with np.errstate(invalid="ignore", over="ignore"):  # inf input: caught below
+        # Posture torque tau_0 = k_null (q_null - q) - d_null dq.
+        tau0 = None
+        if q_joints is not None and dq is not None:
+            qj = _vec(where, names["q_joints"], q_joints, n)
+            dqv = _vec(where, names["dq"], dq, n)
+            qn = qj if q_null is None else _vec(where, names["q_null"], q_null, n)
+            d: float | np.ndarray
+            if d_null is not None:
+                d = float(d_null)
+            else:
+                d = 2.0 * zeta * np.sqrt(k_null * (M.diagonal() if M is not None else 1.0))
+            tau0 = k_null * (qn - qj) - d * dqv
+
+        # One KKT solve gives Lambda (for the damping) and Jbar^T tau_0 (projector).
+        mu = None
+        if M is None:
+            lam = np.full(6, np.nan)
+        else:
+            rhs = np.zeros((n + 6, 7))
+            rhs[n:, 1:] = _EYE6
+            if tau0 is not None:
+                rhs[:n, 0] = tau0
+            x = _solve(where, _kkt_matrix(J, M, eps), rhs)
+            lam = -x[n:, 1:].diagonal()
+            mu = x[n:, 0]
+
+        if D is None:  # critical damping, the velocity gain where K = 0
+            kv = _vec(where, names["velocity_gain"], velocity_gain, 6)
+            D = np.where(K == 0.0, kv, np.sqrt(K * (lam if M is not None else 1.0)) * (2.0 * zeta))
+
+        wrench = D * (twist_d - twist)
+        wrench += wrench_ff
+        if stiff:
+            p = _vec(where, names["p"], p, 3)
+            q = _vec(where, names["q"], q, 4)
+            p_d = _vec(where, names["p_d"], p_d, 3)
+            q_d = _vec(where, names["q_d"], q_d, 4)
+            wrench += K * _pose_error(where, p, q, p_d, q_d)
+        if mu is not None:
+            wrench -= mu  # N^T tau_0 = tau_0 - J^T mu
+        tau = J.T @ wrench
+        tau += bias
+        if tau0 is not None:
+            tau += tau0 if M is not None else _static_projection(where, J, tau0, eps)
+
+    if not math.isfinite(tau @ tau):  # NaN and inf propagate into the sum of squares
+        named = [
+            ("J", J), (names["twist"], twist), (names["bias"], bias), ("M", M),
+            (names["q_joints"], q_joints), (names["dq"], dq), (names["q_null"], q_null),
+            (names["K"], K), (names["D"], D), (names["wrench_ff"], wrench_ff),
+            (names["twist_d"], twist_d),
+        ]  # fmt: skip
+        if stiff:
+            named += [(names[k], v) for k, v in (("p", p), ("q", q), ("p_d", p_d), ("q_d", q_d))]
+        _raise_nonfinite(where, tuple(named))
+    if torque_limits is not None:
+        lim = _vec(where, names["torque_limits"], torque_limits, n)
+        np.clip(tau, -lim, lim, out=tau)
+    if tau_prev is not None and max_torque_step is not None:
+        prev = _vec(where, names["tau_prev"], tau_prev, n)
+        step = tau - prev
+        np.clip(step, -max_torque_step, max_torque_step, out=step)
+        tau = prev + step
+    return ImpedanceTorque(tau, D, lam)
 
 
-def _kkt_matrix(
-    J: np.ndarray, M: np.ndarray, eps: float, out: np.ndarray | None = None
-) -> np.ndarray:
+def _kkt_matrix(J: np.ndarray, M: np.ndarray, eps: float) -> np.ndarray:
     """``[[M, J^T], [J, -eps I]]``, shape ``(n + 6, n + 6)``.
 
     Solving it with right-hand side ``[tau_0; 0]`` gives ``[a; mu]`` with
@@ -551,9 +837,8 @@ def _kkt_matrix(
     ``-Lambda``. One linear solve replaces the two of the textbook formula.
     """
     n = J.shape[1]
-    if out is None:
-        out = np.zeros((n + 6, n + 6))
-        out.flat[n * (n + 7) :: n + 7] = -eps
+    out = np.zeros((n + 6, n + 6))
+    out.flat[n * (n + 7) :: n + 7] = -eps
     out[:n, :n] = M
     out[:n, n:] = J.T
     out[n:, :n] = J
@@ -573,19 +858,11 @@ def _solve(where: str, A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x
 
 
-def _project(
-    where: str, J: np.ndarray, tau0: np.ndarray, M: npt.ArrayLike | None, eps: float
-) -> np.ndarray:
-    """``N^T tau_0`` without forming ``N`` (dynamically consistent with ``M``, static without)."""
-    n = J.shape[1]
-    if M is None:
-        A = J @ J.T
-        A.flat[::7] += eps
-        return tau0 - J.T @ _solve(where, A, J @ tau0)
-    rhs = np.zeros(n + 6)
-    rhs[:n] = tau0
-    mu = _solve(where, _kkt_matrix(J, _mass(where, M, n), eps), rhs)[n:]
-    return tau0 - J.T @ mu
+def _static_projection(where: str, J: np.ndarray, tau0: np.ndarray, eps: float) -> np.ndarray:
+    """``N^T tau_0 = tau_0 - J^T (J J^T + eps I)^-1 J tau_0`` without forming ``N``."""
+    A = J @ J.T
+    A.flat[::7] += eps
+    return tau0 - J.T @ _solve(where, A, J @ tau0)
 
 
 def _pose_error(
@@ -598,170 +875,6 @@ def _pose_error(
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None
     return e
-
-
-def cartesian_impedance_torque(
-    J: npt.ArrayLike,
-    twist: npt.ArrayLike,
-    p: npt.ArrayLike,
-    q: npt.ArrayLike,
-    p_d: npt.ArrayLike,
-    q_d: npt.ArrayLike,
-    twist_d: npt.ArrayLike,
-    K: npt.ArrayLike,
-    D: npt.ArrayLike,
-    wrench_ff: npt.ArrayLike,
-    bias: npt.ArrayLike,
-    *,
-    M: npt.ArrayLike | None = None,
-    dq: npt.ArrayLike | None = None,
-    q_joints: npt.ArrayLike | None = None,
-    q_null: npt.ArrayLike | None = None,
-    k_null: float | npt.ArrayLike = 0.0,
-    d_null: float | npt.ArrayLike = 0.0,
-    regularization: float = DEFAULT_REGULARIZATION,
-) -> np.ndarray:
-    """Cartesian impedance torque, seed 001 eq. 2-4 without inertial shaping.
-
-    ``tau = J^T (K x~ + D (twist_d - twist) + wrench_ff) + bias + N^T tau_0``,
-    ``x~ = [p_d - p; quat_error(q_d, q)]``,
-    ``tau_0 = k_null (q_null - q_joints) - d_null dq`` (see the module docstring).
-
-    Args:
-        J: end-effector Jacobian ``(6, n)``, rows ``[linear; angular]``, world frame.
-        twist: measured twist ``[v; omega]`` ``(6,)``, m/s, rad/s (``J dq``).
-        p: end-effector position ``(3,)``, m.
-        q: end-effector orientation ``(w, x, y, z)`` ``(4,)``, unit.
-        p_d: attractor position ``(3,)``, m.
-        q_d: attractor orientation ``(4,)``, unit.
-        twist_d: desired twist ``(6,)``.
-        K: diagonal stiffness ``(6,)``, N/m, N m/rad.
-        D: diagonal damping ``(6,)``, N s/m, N m s/rad.
-        wrench_ff: feed-forward wrench ``(6,)``, N, N m.
-        bias: gravity and Coriolis torques ``C qdot + g`` ``(n,)``, N m
-            (MuJoCo ``qfrc_bias``).
-        M: mass matrix ``(n, n)`` for the dynamically consistent projector;
-            ``None`` uses the static (pseudo-inverse) projector.
-        dq: joint velocities ``(n,)``, rad/s (needed when ``d_null`` > 0).
-        q_joints: joint positions ``(n,)``, rad (needed when ``k_null`` > 0).
-        q_null: posture target ``(n,)``, rad (needed when ``k_null`` > 0).
-        k_null: posture stiffness, N m/rad, scalar or ``(n,)``.
-        d_null: posture damping, N m s/rad, scalar or ``(n,)``.
-        regularization: ``eps`` of the projector (see :func:`task_inertia`).
-
-    Returns:
-        Joint torques ``(n,)``, N m.
-
-    Raises:
-        InputError: a wrong shape, a non-unit quaternion, a non-finite input,
-            or a posture task without the joint state it needs.
-    """
-    where = "cartesian_impedance_torque"
-    J = _jac(where, J)
-    n = J.shape[1]
-    twist = _vec(where, "twist", twist, 6)
-    p = _vec(where, "p", p, 3)
-    q = _vec(where, "q", q, 4)
-    p_d = _vec(where, "p_d", p_d, 3)
-    q_d = _vec(where, "q_d", q_d, 4)
-    twist_d = _vec(where, "twist_d", twist_d, 6)
-    K = _vec(where, "K", K, 6)
-    D = _vec(where, "D", D, 6)
-    wrench_ff = _vec(where, "wrench_ff", wrench_ff, 6)
-    bias = _vec(where, "bias", bias, n)
-
-    with np.errstate(invalid="ignore", over="ignore"):  # inf input: caught below
-        wrench = K * _pose_error(where, p, q, p_d, q_d)
-        wrench += D * (twist_d - twist)
-        wrench += wrench_ff
-        tau = J.T @ wrench
-        tau += bias
-        tau0 = _posture_torque(where, n, q_joints, dq, q_null, k_null, d_null)
-        if tau0 is not None:
-            tau += _project(where, J, tau0, M, regularization)
-    if not math.isfinite(tau @ tau):  # NaN and inf propagate into the sum of squares
-        _raise_nonfinite(
-            where,
-            (
-                ("J", J), ("twist", twist), ("p", p), ("q", q), ("p_d", p_d), ("q_d", q_d),
-                ("twist_d", twist_d), ("K", K), ("D", D), ("wrench_ff", wrench_ff),
-                ("bias", bias), ("M", M), ("dq", dq), ("q_joints", q_joints),
-                ("q_null", q_null), ("k_null", k_null), ("d_null", d_null),
-            ),
-        )  # fmt: skip
-    return tau
-
-
-def velocity_tracking_torque(
-    J: npt.ArrayLike,
-    twist: npt.ArrayLike,
-    twist_d: npt.ArrayLike,
-    K_d: npt.ArrayLike,
-    alpha: float,
-    object_weight_wrench: npt.ArrayLike,
-    bias: npt.ArrayLike,
-    *,
-    M: npt.ArrayLike | None = None,
-    dq: npt.ArrayLike | None = None,
-    q_joints: npt.ArrayLike | None = None,
-    q_null: npt.ArrayLike | None = None,
-    k_null: float | npt.ArrayLike = 0.0,
-    d_null: float | npt.ArrayLike = 0.0,
-    regularization: float = DEFAULT_REGULARIZATION,
-) -> np.ndarray:
-    """Velocity-tracking impedance torque of seed 000 section V-B.
-
-    ``tau = J^T (K_d (twist_d - twist) + alpha * object_weight_wrench) + bias + N^T tau_0``.
-
-    Args:
-        J: end-effector Jacobian ``(6, n)``.
-        twist: measured twist ``(6,)``, m/s, rad/s.
-        twist_d: desired twist ``(6,)`` (e.g. from the coupled DS, seed 000 eq. 8-9).
-        K_d: diagonal velocity-tracking gain ``(6,)``, N s/m, N m s/rad.
-        alpha: load share the robot carries, in ``[0, 1]`` (seed 000 eq. 7).
-        object_weight_wrench: wrench that holds the whole object,
-            ``[0, 0, m g, 0, 0, 0]`` (up; :func:`weight_support_wrench`), ``(6,)``.
-        bias: gravity and Coriolis torques ``(n,)``, N m.
-        M, dq, q_joints, q_null, k_null, d_null, regularization: the null-space
-            posture task, as in :func:`cartesian_impedance_torque`.
-
-    Returns:
-        Joint torques ``(n,)``, N m.
-
-    Raises:
-        InputError: wrong shapes, non-finite input, ``alpha`` outside ``[0, 1]``.
-    """
-    where = "velocity_tracking_torque"
-    J = _jac(where, J)
-    n = J.shape[1]
-    twist = _vec(where, "twist", twist, 6)
-    twist_d = _vec(where, "twist_d", twist_d, 6)
-    K_d = _vec(where, "K_d", K_d, 6)
-    w_obj = _vec(where, "object_weight_wrench", object_weight_wrench, 6)
-    bias = _vec(where, "bias", bias, n)
-    a = float(alpha)
-    if not 0.0 <= a <= 1.0:  # NaN fails too
-        raise InputError(f"{where}: alpha expected a load share in [0, 1], got {alpha!r}")
-
-    with np.errstate(invalid="ignore", over="ignore"):  # inf input: caught below
-        wrench = K_d * (twist_d - twist)
-        wrench += a * w_obj
-        tau = J.T @ wrench
-        tau += bias
-        tau0 = _posture_torque(where, n, q_joints, dq, q_null, k_null, d_null)
-        if tau0 is not None:
-            tau += _project(where, J, tau0, M, regularization)
-    if not math.isfinite(tau @ tau):  # NaN and inf propagate into the sum of squares
-        _raise_nonfinite(
-            where,
-            (
-                ("J", J), ("twist", twist), ("twist_d", twist_d), ("K_d", K_d),
-                ("object_weight_wrench", w_obj), ("bias", bias), ("M", M), ("dq", dq),
-                ("q_joints", q_joints), ("q_null", q_null), ("k_null", k_null),
-                ("d_null", d_null),
-            ),
-        )  # fmt: skip
-    return tau
 
 
 # --------------------------------------------------------------------------- controller
@@ -780,7 +893,8 @@ class ImpedanceController:
     The null-space posture task runs when ``q_joints`` and ``dq`` are given.
     Torque limits and the torque-rate limit of ``params`` are applied last;
     the rate limit starts from the first tick's torque (or the one given to
-    :meth:`reset`).
+    :meth:`reset`). The law is :func:`cartesian_impedance_torque`; the
+    controller keeps the posture target and the last torque between ticks.
 
     Args:
         params: gains and limits.
@@ -795,6 +909,7 @@ class ImpedanceController:
         damping_: damping used on the last tick ``(6,)``.
         lambda_diag_: diagonal of the operational-space inertia on the last tick
             ``(6,)`` (NaN when no mass matrix was given).
+        q_null_: the posture target in use ``(n,)``, or ``None`` before the first tick.
         mode_: ``"impedance"`` or ``"velocity"`` on the last tick.
     """
 
@@ -813,48 +928,59 @@ class ImpedanceController:
         if self._compiled:
             _kernel.ready()
         p = self.params
-        self._zeta = p.damping_ratio
-        self._kv = np.array(p.velocity_gain)
-        self._eps = p.regularization
         self._tau_lim = None if p.torque_limits is None else np.array(p.torque_limits)
+        self._kv = np.array(p.velocity_gain)
         self._dtau = None if p.max_torque_rate is None else p.max_torque_rate * self.dt_s
-        self._n: int | None = None
-        self._q_null: np.ndarray | None = None
-        self._tau_prev: np.ndarray | None = None
-        self._D = np.zeros(6)
-        self._kkt = np.zeros((0, 0))
-        self._rhs = np.zeros((0, 7))
+        # what reset() was given, taken at the next tick (when the number of joints is known)
+        self._reset_q_null: np.ndarray | None = None
+        self._reset_tau_prev: np.ndarray | None = None
         self.mode_ = ""
-        # One buffer for the kernel (gains, outputs, posture target, last torque,
-        # scratch; layout in _impedance_kernel), sized for n joints by _setup.
-        # damping_ and lambda_diag_ read it on both paths.
-        self._ctrl = np.zeros(_kernel.ctrl_size(0))
-        c = self._ctrl
-        c[_kernel.ZETA] = self._zeta
-        c[_kernel.EPS] = self._eps
-        c[_kernel.K_NULL] = p.nullspace_stiffness
-        c[_kernel.D_NULL] = -1.0 if p.nullspace_damping is None else p.nullspace_damping
-        c[_kernel.DTAU] = -1.0 if self._dtau is None else self._dtau
-        c[_kernel.HAS_LIM] = float(self._tau_lim is not None)
-        c[_kernel.KV : _kernel.KV + 6] = self._kv
-        c[_kernel.OUT_LAM : _kernel.OUT_LAM + 6] = np.nan
-        # the posture target and last torque the kernel holds (views of _ctrl)
-        self._q_null_k: np.ndarray | None = None
-        self._tau_prev_k: np.ndarray | None = None
-        self._views: tuple[np.ndarray, np.ndarray] = (_ABSENT, _ABSENT)
-        # The arm-state arrays the kernel took on the last tick (see _torque_compiled).
-        # None until the first tick: no array is None, so that tick takes its state.
-        self._state_in = cast(_ArmState, (None,) * 8)
+        self._n: int | None = None
+        self._allocate(0)
+
+    def _allocate(self, n: int) -> None:
+        """The kernel's parameter vector for ``n`` joints (both paths keep their state in it).
+
+        It holds the gains, the posture target and last torque kept between
+        ticks, and the last tick's damping and ``Lambda_ii``
+        (``_impedance_kernel.LAYOUT``); ``_at`` says where each field starts
+        (the state vector's part is written by the packer).
+        """
+        lay = _kernel.LAYOUT
+        p = self.params
+        self._at = lay.offsets(n=n)
+        self._vec = np.zeros(lay.size("params", n=n))
+        v = self._v = lay.views("params", self._vec, self._at, n=n)
+        v["zeta"][...] = p.damping_ratio
+        v["eps"][...] = p.regularization
+        v["k_null"][...] = p.nullspace_stiffness
+        v["d_null"][...] = -1.0 if p.nullspace_damping is None else p.nullspace_damping
+        v["dtau"][...] = -1.0 if self._dtau is None else self._dtau
+        v["kv"][:] = p.velocity_gain
+        v["lam"][:] = np.nan
+        if self._tau_lim is None or n == 0:
+            self._at[lay.index("tau_lim")] = -1
+        else:
+            v["tau_lim"][:] = self._tau_lim
+        self._packer = jit.Packer(lay, "state", self._at, ("M", "q_joints", "dq"), n=n)
+        # where the flags "posture target known" and "last torque known" are in _vec
+        self._has_q_null = int(self._at[lay.index("has_q_null")])
+        self._has_prev = int(self._at[lay.index("has_prev")])
 
     @property
     def damping_(self) -> np.ndarray:
         """Damping used on the last tick ``(6,)`` (a copy)."""
-        return self._ctrl[_kernel.OUT_D : _kernel.OUT_D + 6].copy()
+        return self._v["D"].copy()
 
     @property
     def lambda_diag_(self) -> np.ndarray:
         """Diagonal of ``Lambda`` on the last tick ``(6,)``, NaN without ``M`` (a copy)."""
-        return self._ctrl[_kernel.OUT_LAM : _kernel.OUT_LAM + 6].copy()
+        return self._v["lam"].copy()
+
+    @property
+    def q_null_(self) -> np.ndarray | None:
+        """The posture target ``(n,)``, rad (a copy), or ``None`` while it is not known yet."""
+        return self._v["q_null"].copy() if self._vec[self._has_q_null] > 0.0 else None
 
     def reset(
         self, q_joints: npt.ArrayLike | None = None, tau_prev: npt.ArrayLike | None = None
@@ -867,36 +993,33 @@ class ImpedanceController:
             tau_prev: last commanded torque ``(n,)``, N m, the start of the rate
                 limit; ``None`` leaves the next tick unlimited in rate.
         """
-        self._q_null = None if q_joints is None else np.array(q_joints, dtype=float)
-        self._tau_prev = None if tau_prev is None else np.array(tau_prev, dtype=float)
+        self._reset_q_null = None if q_joints is None else np.array(q_joints, dtype=float)
+        self._reset_tau_prev = None if tau_prev is None else np.array(tau_prev, dtype=float)
         self._n = None
 
     def _setup(self, n: int) -> None:
+        """Size the controller for ``n`` joints; take the posture target and last torque."""
         where = "ImpedanceController"
         p = self.params
-        for name, v in (("q_nullspace", p.q_nullspace), ("torque_limits", p.torque_limits)):
-            if v is not None and len(v) != n:
+        for name, value in (("q_nullspace", p.q_nullspace), ("torque_limits", p.torque_limits)):
+            if value is not None and len(value) != n:
                 raise InputError(
-                    f"{where}: params.{name} has {len(v)} joints but J has {n} columns"
+                    f"{where}: params.{name} has {len(value)} joints but J has {n} columns"
                 )
-        if p.q_nullspace is not None:
-            self._q_null = np.array(p.q_nullspace)
-        for name, a in (("q_joints (reset)", self._q_null), ("tau_prev (reset)", self._tau_prev)):
+        q_null = self._reset_q_null if p.q_nullspace is None else np.array(p.q_nullspace)
+        tau_prev = self._reset_tau_prev
+        for name, a in (("q_joints (reset)", q_null), ("tau_prev (reset)", tau_prev)):
             if a is not None and a.shape != (n,):
                 raise InputError(f"{where}: {name} expected shape ({n},), got {a.shape}")
-        self._kkt = np.zeros((n + 6, n + 6))
-        self._kkt.flat[n * (n + 7) :: n + 7] = -self._eps
-        self._rhs = np.zeros((n + 6, 7))
-        self._rhs[n:, 1:] = np.eye(6)
-        ctrl = np.zeros(_kernel.ctrl_size(n))
-        t = _kernel.TAIL
-        ctrl[:t] = self._ctrl[:t]
-        ctrl[_kernel.HAS_PREV] = ctrl[_kernel.HAS_Q_NULL] = 0.0
-        if self._tau_lim is not None:
-            ctrl[t : t + n] = self._tau_lim
-        self._ctrl = ctrl
-        self._views = (ctrl[t + n : t + 2 * n], ctrl[t + 2 * n : t + 3 * n])
-        self._q_null_k = self._tau_prev_k = None
+        self._allocate(n)
+        v = self._v
+        if q_null is not None:
+            v["q_null"][:] = q_null
+            self._vec[self._has_q_null] = 1.0
+        if tau_prev is not None:
+            v["tau_prev"][:] = tau_prev
+            self._vec[self._has_prev] = 1.0
+        self._reset_q_null = self._reset_tau_prev = None
         self._n = n
 
     def torque(
@@ -923,8 +1046,8 @@ class ImpedanceController:
             M: mass matrix ``(n, n)``: Lambda-based critical damping and the
                 dynamically consistent projector; ``None`` falls back to unit
                 mass and the static projector.
-            q_joints: joint positions ``(n,)``, rad (posture task).
-            dq: joint velocities ``(n,)``, rad/s (posture task).
+            q_joints: joint positions ``(n,)``, rad (posture task, with ``dq``).
+            dq: joint velocities ``(n,)``, rad/s (posture task, with ``q_joints``).
 
         Returns:
             Joint torques ``(n,)``, N m, after the limits of ``params``.
@@ -932,93 +1055,56 @@ class ImpedanceController:
         Raises:
             InputError: bad shapes or non-finite values in the inputs or the command.
         """
+        if q_joints is None or dq is None:
+            q_joints = dq = None  # no posture task
         if self._compiled:
-            tau = self._torque_compiled(J, twist, p, q, command, bias, M, q_joints, dq)
-            if tau is not None:
-                return tau
+            state = None  # the arm's state packed for the kernel (no copy of ArmState's views)
+            if self._n is not None:
+                state = self._packer.pack((J, twist, p, q, bias, M, q_joints, dq))  # type: ignore[arg-type]
+            if state is None:
+                state = self._pack_new(J, twist, p, q, bias, M, q_joints, dq)
+            if state is not None:
+                tau = self._tick(state, command)
+                if tau is not None:
+                    return tau
         return self._torque_reference(J, twist, p, q, command, bias, M, q_joints, dq)
 
-    def _torque_compiled(
-        self,
-        J: npt.ArrayLike,
-        twist: npt.ArrayLike,
-        p: npt.ArrayLike,
-        q: npt.ArrayLike,
-        command: Command,
-        bias: npt.ArrayLike,
-        M: npt.ArrayLike | None,
-        q_joints: npt.ArrayLike | None,
-        dq: npt.ArrayLike | None,
-    ) -> np.ndarray | None:
+    def _pack_new(self, *arrays: npt.ArrayLike | None) -> np.ndarray | None:
+        """The packed state of arrays the packer did not take, after sizing for a new ``n``.
+
+        ``None`` (the reference runs) for inputs the kernel does not take, of the
+        right size or not.
+        """
+        J = arrays[0]
+        if not (type(J) is np.ndarray and J.ndim == 2 and J.shape[0] == 6 and J.shape[1]):
+            return None
+        if J.shape[1] == self._n:
+            return None  # the right size, but some array the reference must look at
+        self._setup(J.shape[1])
+        return self._packer.pack(arrays)  # type: ignore[arg-type]
+
+    def _tick(self, state: np.ndarray, command: Command) -> np.ndarray | None:
         """The kernel's tick, or ``None`` to run the reference (nothing changed then).
 
-        The arm's state arrays are usually the same objects every tick (an
-        arm's state buffers): new ones are looked at once, to size the
-        controller. Numba checks every argument's
-        type on each call; one the kernel was not compiled for raises
-        ``TypeError`` (see ``_impedance_kernel.ready``), and the kernel checks
-        shapes and values itself.
+        The arm's state is one vector (:class:`~handoverkit.jit.Packer`); the
+        command's arrays go as a tuple. Numba checks every argument's type on
+        each call; one the kernel was not compiled for raises ``TypeError``
+        (see ``_impedance_kernel.ready``), and the kernel checks values itself.
         """
-        if M is None:
-            M = _ABSENT2
-        if q_joints is None or dq is None:
-            q_joints = dq = _ABSENT
-        st = self._state_in
-        if not (
-            J is st[0] and twist is st[1] and p is st[2] and q is st[3] and bias is st[4]
-            and M is st[5] and q_joints is st[6] and dq is st[7] and self._n is not None
-        ):  # fmt: skip
-            if not self._take_state((J, twist, p, q, bias, M, q_joints, dq)):
-                return None
-            st = self._state_in
-        D_cmd = command.damping
-        cmd = (
-            command.stiffness, _ABSENT if D_cmd is None else D_cmd, command.wrench_ff,
+        D = command.damping
+        cmd = (  # in the order of _kernel.COMMAND
+            command.stiffness, _ABSENT if D is None else D, command.wrench_ff,
             command.twist_target, command.p_world_target, command.q_world_target,
         )  # fmt: skip
-        if self._q_null is not self._q_null_k or self._tau_prev is not self._tau_prev_k:
-            self._sync_state()
         tau = np.empty(self._n)  # type: ignore[arg-type]
         try:
-            status = _kernel.impedance_torque(*st, *cmd, self._ctrl, tau)
+            status = _kernel.impedance_tick(state, self._vec, self._at, cmd, tau)
         except TypeError:  # an argument of a type the kernel was not compiled for
             return None
         if status == _kernel.FALLBACK:
             return None
-        if self._q_null is None and q_joints is not _ABSENT:  # the kernel stored q_joints
-            self._q_null = self._q_null_k = self._views[0]
-        if self._dtau is not None:  # ... and this torque
-            self._tau_prev = self._tau_prev_k = self._views[1]
         self.mode_ = "impedance" if status == _kernel.IMPEDANCE else "velocity"
         return tau
-
-    def _take_state(self, state: _ArmStateIn) -> bool:
-        """Accept new arm-state arrays for the kernel (see :meth:`_torque_compiled`)."""
-        J = state[0]
-        if type(J) is not np.ndarray or J.ndim != 2 or J.shape[0] != 6 or J.shape[1] < 1:
-            return False
-        n = J.shape[1]
-        if self._n != n:
-            self._setup(n)
-        self._state_in = cast(_ArmState, state)  # types: numba checks them at each call
-        return True
-
-    def _sync_state(self) -> None:
-        """Copy a posture target or last torque set outside the kernel into its buffer."""
-        ctrl = self._ctrl
-        q_view, prev_view = self._views
-        if self._q_null is not self._q_null_k:  # reset(), _setup() or the reference set it
-            if self._q_null is not None:
-                q_view[:] = self._q_null
-                self._q_null = q_view
-            ctrl[_kernel.HAS_Q_NULL] = float(self._q_null is not None)
-            self._q_null_k = self._q_null
-        if self._tau_prev is not self._tau_prev_k:
-            if self._tau_prev is not None:
-                prev_view[:] = self._tau_prev
-                self._tau_prev = prev_view
-            ctrl[_kernel.HAS_PREV] = float(self._tau_prev is not None)
-            self._tau_prev_k = self._tau_prev
 
     def _torque_reference(
         self,
@@ -1032,101 +1118,33 @@ class ImpedanceController:
         q_joints: npt.ArrayLike | None,
         dq: npt.ArrayLike | None,
     ) -> np.ndarray:
-        """The numpy reference of :meth:`torque` (validates and names every bad input)."""
+        """The numpy path of :meth:`torque`: :func:`cartesian_impedance_torque` and the state."""
         where = "ImpedanceController.torque"
-        J = _jac(where, J)
-        n = J.shape[1]
+        n = _jac(where, J).shape[1]
         if self._n != n:
             self._setup(n)
-        twist = _vec(where, "twist", twist, 6)
-        bias = _vec(where, "bias", bias, n)
-        K = _vec(where, "command.stiffness", command.stiffness, 6)
-        wrench_ff = _vec(where, "command.wrench_ff", command.wrench_ff, 6)
-        twist_d = _vec(where, "command.twist_target", command.twist_target, 6)
-
-        if min(K.tolist()) < 0.0:
-            raise InputError(f"{where}: command.stiffness expected >= 0 on every axis, got {K!r}")
-        if M is not None:
-            M = _mass(where, M, n)
-
-        with np.errstate(invalid="ignore", over="ignore"):  # inf input: caught below
-            # Posture task tau_0 (needs the joint state).
-            tau0 = None
-            if q_joints is not None and dq is not None:
-                qj = _vec(where, "q_joints", q_joints, n)
-                dqv = _vec(where, "dq", dq, n)
-                if self._q_null is None:
-                    self._q_null = qj.copy()
-                k = self.params.nullspace_stiffness
-                d: float | np.ndarray | None = self.params.nullspace_damping
-                if d is None:
-                    d = 2.0 * self._zeta * np.sqrt(k * (M.diagonal() if M is not None else 1.0))
-                tau0 = k * (self._q_null - qj) - d * dqv
-
-            # One KKT solve gives Lambda (for the damping) and Jbar^T tau_0 (projector).
-            mu = None
-            if M is not None:
-                rhs = self._rhs
-                rhs[:n, 0] = 0.0 if tau0 is None else tau0
-                x = _solve(where, _kkt_matrix(J, M, self._eps, self._kkt), rhs)
-                lam = self._ctrl[_kernel.OUT_LAM : _kernel.OUT_LAM + 6]
-                np.negative(x[n:, 1:].diagonal(), out=lam)
-                if tau0 is not None:
-                    mu = x[n:, 0]
-            else:
-                self._ctrl[_kernel.OUT_LAM : _kernel.OUT_LAM + 6] = np.nan
-
-            D = self._D
-            if command.damping is not None:
-                D[:] = _vec(where, "command.damping", command.damping, 6)
-                if (D < 0.0).any():
-                    raise InputError(
-                        f"{where}: command.damping expected >= 0 on every axis, got {D!r}"
-                    )
-            else:
-                np.multiply(K, lam if M is not None else 1.0, out=D)
-                np.sqrt(D, out=D)
-                D *= 2.0 * self._zeta
-                free = K == 0.0
-                D[free] = self._kv[free]
-            self._ctrl[_kernel.OUT_D : _kernel.OUT_D + 6] = D
-
-            wrench = D * (twist_d - twist)
-            wrench += wrench_ff
-            if K.any():
-                self.mode_ = "impedance"
-                p = _vec(where, "p", p, 3)
-                q = _vec(where, "q", q, 4)
-                p_d = _vec(where, "command.p_world_target", command.p_world_target, 3)
-                q_d = _vec(where, "command.q_world_target", command.q_world_target, 4)
-                wrench += K * _pose_error(where, p, q, p_d, q_d)
-            else:
-                self.mode_ = "velocity"  # seed 000 V-B with alpha g = wrench_ff
-            if mu is not None:
-                wrench -= mu  # N^T tau_0 = tau_0 - J^T mu
-            tau = J.T @ wrench
-            tau += bias
-            if tau0 is not None:
-                tau += tau0 if M is not None else _project(where, J, tau0, None, self._eps)
-
-        if not math.isfinite(tau @ tau):
-            _raise_nonfinite(
-                where,
-                (
-                    ("J", J), ("twist", twist), ("p", p), ("q", q), ("bias", bias), ("M", M),
-                    ("q_joints", q_joints), ("dq", dq), ("command.stiffness", K),
-                    ("command.damping", command.damping), ("command.wrench_ff", wrench_ff),
-                    ("command.twist_target", twist_d),
-                    ("command.p_world_target", command.p_world_target),
-                    ("command.q_world_target", command.q_world_target),
-                ),
-            )  # fmt: skip
-        if self._tau_lim is not None:
-            np.clip(tau, -self._tau_lim, self._tau_lim, out=tau)
+        p_ = self.params
+        v = self._v
+        posture = q_joints is not None
+        has_q_null = self._vec[self._has_q_null] > 0.0
+        rate = self._dtau is not None and self._vec[self._has_prev] > 0.0
+        out = _impedance_law(
+            where, _CONTROLLER_NAMES, J, twist, p, q,
+            command.p_world_target, command.q_world_target, command.twist_target,
+            command.stiffness, command.damping, command.wrench_ff, bias, M, q_joints, dq,
+            v["q_null"] if has_q_null else None,
+            p_.nullspace_stiffness if posture else 0.0,
+            p_.nullspace_damping if posture else None,
+            p_.damping_ratio, self._kv, p_.regularization, self._tau_lim,
+            v["tau_prev"] if rate else None, self._dtau,
+        )  # fmt: skip
+        v["D"][:] = out.damping
+        v["lam"][:] = out.lambda_diag
+        if posture and not has_q_null:
+            v["q_null"][:] = q_joints
+            self._vec[self._has_q_null] = 1.0
         if self._dtau is not None:
-            if self._tau_prev is not None:
-                step = tau - self._tau_prev
-                np.clip(step, -self._dtau, self._dtau, out=step)
-                tau = self._tau_prev + step
-            self._tau_prev = tau.copy()
-        return tau
+            v["tau_prev"][:] = out.tau
+            self._vec[self._has_prev] = 1.0
+        self.mode_ = "impedance" if any(np.asarray(command.stiffness).tolist()) else "velocity"
+        return out.tau

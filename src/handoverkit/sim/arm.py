@@ -5,9 +5,12 @@
 binds those names to a ``(model, data)`` pair once, resolving qpos/qvel/dof
 addresses, actuator, site and sensor ids, and preallocating the Jacobian and
 mass-matrix buffers, so its per-tick methods run at 1 kHz without name lookups.
-:meth:`Arm.read_state` reads everything a control law needs in one call (a
-numba kernel that repeats MuJoCo's own arithmetic, bit for bit) into one
-reused buffer, :class:`ArmState`.
+:meth:`Arm.read_state` reads everything a control law needs in one call into
+one reused buffer, :class:`ArmState`: on the MuJoCo versions where MjData's
+layout was verified (:data:`SPAN_VERIFIED_MUJOCO`), a numba kernel reads the
+fields through one contiguous span of MjData's buffer and repeats MuJoCo's
+own arithmetic, bit for bit; elsewhere, or when asked (``span=False``), the
+per-quantity calls (``data.qpos[...]``, ``mj_jacSite``, ``mj_fullM``...) fill it.
 
 Timing convention. Everything except :meth:`Arm.q` / :meth:`Arm.dq` reads
 quantities MuJoCo computed in the last ``mj_forward`` / ``mj_step1``
@@ -193,43 +196,62 @@ class ArmState:
         return float(fq[0] + fq[1]) if fq.shape[0] == 2 else float(fq.sum())
 
 
-def _new_state(n: int, n_fingers: int) -> tuple[ArmState, np.ndarray]:
-    """An :class:`ArmState` whose arrays are views of one buffer, and that buffer.
+LAYOUT = jit.Layout(
+    # int: where :func:`_gather_state` reads each number in the span (see its docstring)
+    index=(
+        ("site_xpos_at", ()), ("site_xmat_at", ()), ("cvel_at", ()), ("subtree_com_at", ()),
+        ("qpos_at", ("n",)), ("qvel_at", ("n",)), ("qfrc_bias_at", ("n",)), ("cdof_at", ("n",)),
+        ("M_at", ("n", "n")), ("finger_qpos_at", ("f",)), ("finger_qvel_at", ("f",)),
+    ),
+    # float64: the ArmState's buffer, one field per attribute
+    state=(
+        ("p_world_tcp", (3,)), ("q_world_tcp", (4,)), ("twist_tcp", (6,)), ("J", (6, "n")),
+        ("M", ("n", "n")), ("bias", ("n",)), ("q", ("n",)), ("dq", ("n",)),
+        ("finger_q", ("f",)), ("finger_dq", ("f",)),
+    ),
+)  # fmt: skip
+"""The one layout of :func:`_gather_state`'s index table and of the :class:`ArmState` buffer.
 
-    Layout: ``p (3), quat (4), twist (6), J (6 n), M (n n), bias, q, dq (n each),
-    finger_q, finger_dq (n_fingers each)``, the order :func:`_gather_state` writes.
+Sizes: ``n`` arm joints, ``f`` fingers.
+"""
+
+_XPOS, _XMAT, _CVEL, _SCOM, _QPOS, _QVEL, _QFRC, _CDOF, _MAT, _FQPOS, _FQVEL = map(
+    LAYOUT.index,
+    (
+        "site_xpos_at", "site_xmat_at", "cvel_at", "subtree_com_at", "qpos_at", "qvel_at",
+        "qfrc_bias_at", "cdof_at", "M_at", "finger_qpos_at", "finger_qvel_at",
+    ),
+)  # fmt: skip
+_P, _QUAT, _TWIST, _J, _M, _BIAS, _Q, _DQ, _FQ, _FDQ = map(LAYOUT.index, LAYOUT.fields("state"))
+
+
+def _new_state(n: int, n_fingers: int) -> tuple[ArmState, np.ndarray, np.ndarray]:
+    """An :class:`ArmState` whose arrays are views of one buffer, that buffer, and ``at``.
+
+    ``at`` is :data:`LAYOUT`'s offsets table for ``n`` joints and
+    ``n_fingers`` fingers: where :func:`_gather_state` reads its index table
+    and writes the buffer.
     """
-    buf = np.zeros(13 + 6 * n + n * n + 3 * n + 2 * n_fingers)
-    o = 13 + 6 * n + n * n
-    state = ArmState(
-        p_world_tcp=buf[0:3],
-        q_world_tcp=buf[3:7],
-        twist_tcp=buf[7:13],
-        J=buf[13 : 13 + 6 * n].reshape(6, n),
-        M=buf[13 + 6 * n : o].reshape(n, n),
-        bias=buf[o : o + n],
-        q=buf[o + n : o + 2 * n],
-        dq=buf[o + 2 * n : o + 3 * n],
-        finger_q=buf[o + 3 * n : o + 3 * n + n_fingers],
-        finger_dq=buf[o + 3 * n + n_fingers :],
-    )
-    return state, buf
+    at = LAYOUT.offsets(n=n, f=n_fingers)
+    buf = np.zeros(LAYOUT.size("state", n=n, f=n_fingers))
+    return ArmState(**LAYOUT.views("state", buf, at, n=n, f=n_fingers)), buf, at
 
 
 @jit.njit
-def _gather_state(span: np.ndarray, idx: np.ndarray, out: np.ndarray) -> None:
+def _gather_state(span: np.ndarray, idx: np.ndarray, out: np.ndarray, at: np.ndarray) -> None:
     """Fill an :class:`ArmState`'s buffer from ``data``, one read per number.
 
     Args:
         span: one float64 view over the ``data`` fields it reads (see
-            :func:`_data_span`); every position below is an offset into it.
-        idx: ``(n, n_f, site_xpos, site_xmat, cvel, subtree_com)`` (the TCP
-            site's rows, its body's ``cvel`` row and its tree root's
-            ``subtree_com`` row), then per arm joint its ``qpos``, ``qvel``,
-            ``qfrc_bias`` and ``cdof`` row (-1: the joint does not move the TCP),
-            then the ``(n, n)`` arm block of ``M`` (-1: a structural zero), then the
+            :func:`_data_span`); every position in ``idx`` is an offset into it.
+        idx: the index table (:data:`LAYOUT`): the TCP site's ``site_xpos`` and
+            ``site_xmat`` rows, its body's ``cvel`` row and its tree root's
+            ``subtree_com`` row; per arm joint its ``qpos``, ``qvel``,
+            ``qfrc_bias`` and ``cdof`` row (-1: the joint does not move the TCP);
+            the ``(n, n)`` arm block of ``M`` (-1: a structural zero); the
             fingers' ``qpos`` and ``qvel``.
-        out: the buffer, laid out as :func:`_new_state` says.
+        out: the :class:`ArmState` buffer (:data:`LAYOUT`).
+        at: where each field of ``idx`` and ``out`` starts.
 
     The arithmetic is MuJoCo's own, so the result is bit-identical to the
     per-quantity methods: the quaternion is ``mju_mat2Quat`` (largest component
@@ -240,15 +262,14 @@ def _gather_state(span: np.ndarray, idx: np.ndarray, out: np.ndarray) -> None:
     ``[omega; v]`` at ``c``, moved to the site: ``v - (p - c) x omega``),
     written as ``[v; omega]``.
     """
-    n, nf = idx[0], idx[1]
-    sx, sm, cv, sc = idx[2], idx[3], idx[4], idx[5]
-    iq, iv, ib, ic, im = 6, 6 + n, 6 + 2 * n, 6 + 3 * n, 6 + 4 * n
-    ifq = im + n * n
-    oj, om = 13, 13 + 6 * n
-    ob = om + n * n
+    n = at[_QVEL] - at[_QPOS]  # the index table is packed: a field's size is the gap
+    nf = at[_FQVEL] - at[_FQPOS]
+    sx, sm, cv, sc = idx[at[_XPOS]], idx[at[_XMAT]], idx[at[_CVEL]], idx[at[_SCOM]]
+    iq, iv, ib, ic, im = at[_QPOS], at[_QVEL], at[_QFRC], at[_CDOF], at[_MAT]
+    op, oquat, otw, oj, om = at[_P], at[_QUAT], at[_TWIST], at[_J], at[_M]
     # position; orientation as mju_mat2Quat
     px, py, pz = span[sx], span[sx + 1], span[sx + 2]
-    out[0], out[1], out[2] = px, py, pz
+    out[op], out[op + 1], out[op + 2] = px, py, pz
     m0, m1, m2 = span[sm], span[sm + 1], span[sm + 2]
     m3, m4, m5 = span[sm + 3], span[sm + 4], span[sm + 5]
     m6, m7, m8 = span[sm + 6], span[sm + 7], span[sm + 8]
@@ -278,14 +299,14 @@ def _gather_state(span: np.ndarray, idx: np.ndarray, out: np.ndarray) -> None:
     elif abs(nrm - 1.0) > 1e-15:
         s = 1.0 / nrm
         w, x, y, z = w * s, x * s, y * s, z * s
-    out[3], out[4], out[5], out[6] = w, x, y, z
+    out[oquat], out[oquat + 1], out[oquat + 2], out[oquat + 3] = w, x, y, z
     # twist: cvel moved from subtree_com[root] to the site
     dx, dy, dz = px - span[sc], py - span[sc + 1], pz - span[sc + 2]
     ox, oy, oz = span[cv], span[cv + 1], span[cv + 2]
-    out[7] = span[cv + 3] - (dy * oz - dz * oy)
-    out[8] = span[cv + 4] - (dz * ox - dx * oz)
-    out[9] = span[cv + 5] - (dx * oy - dy * ox)
-    out[10], out[11], out[12] = ox, oy, oz
+    out[otw] = span[cv + 3] - (dy * oz - dz * oy)
+    out[otw + 1] = span[cv + 4] - (dz * ox - dx * oz)
+    out[otw + 2] = span[cv + 5] - (dx * oy - dy * ox)
+    out[otw + 3], out[otw + 4], out[otw + 5] = ox, oy, oz
     # joints: Jacobian columns, mass-matrix block, bias, q, dq
     for i in range(n):
         c = idx[ic + i]
@@ -303,13 +324,30 @@ def _gather_state(span: np.ndarray, idx: np.ndarray, out: np.ndarray) -> None:
         for j in range(n):
             k = idx[im + i * n + j]
             out[om + i * n + j] = span[k] if k >= 0 else 0.0
-        out[ob + i] = span[idx[ib + i]]
-        out[ob + n + i] = span[idx[iq + i]]
-        out[ob + 2 * n + i] = span[idx[iv + i]]
-    of = ob + 3 * n
+        out[at[_BIAS] + i] = span[idx[ib + i]]
+        out[at[_Q] + i] = span[idx[iq + i]]
+        out[at[_DQ] + i] = span[idx[iv + i]]
     for i in range(nf):
-        out[of + i] = span[idx[ifq + i]]
-        out[of + nf + i] = span[idx[ifq + nf + i]]
+        out[at[_FQ] + i] = span[idx[at[_FQPOS] + i]]
+        out[at[_FDQ] + i] = span[idx[at[_FQVEL] + i]]
+
+
+SPAN_VERIFIED_MUJOCO: tuple[str, ...] = ("4.0", "4.1")
+"""MuJoCo versions (``major.minor``) whose MjData layout :func:`_data_span` relies on was verified.
+
+Verified with ``tests/test_panda.py`` (the span's :class:`ArmState` equal to
+the per-quantity calls, bit for bit, after ``mj_forward`` and ``mj_step1``,
+with and without a hand, with gaps in the dof addresses) on MuJoCo 4.0.1 and
+4.1.0. On any other version :class:`Arm` reads through the per-quantity calls
+unless ``span=True`` asks for the span (to verify a new version: run those
+tests, then add it here).
+"""
+
+
+def span_verified(version: str | None = None) -> bool:
+    """Whether MuJoCo ``version`` (default: the one imported) is in :data:`SPAN_VERIFIED_MUJOCO`."""
+    v = mujoco.__version__ if version is None else version
+    return ".".join(v.split(".")[:2]) in SPAN_VERIFIED_MUJOCO
 
 
 _SPAN_FIELDS: tuple[str, ...]
@@ -352,7 +390,7 @@ def _state_index(
     fq: Sequence[int],
     fd: Sequence[int],
 ) -> np.ndarray:
-    """The ``idx`` argument of :func:`_gather_state` (static: topology and sparsity)."""
+    """The index table of :func:`_gather_state` (static: topology and sparsity)."""
     n = len(dadr)
     body = int(model.site_bodyid[tcp])
     root = int(model.body_rootid[body])
@@ -374,20 +412,21 @@ def _state_index(
             c = int(model.M_colind[k])
             csr[(r, c)] = csr[(c, r)] = k
     o = offsets
-    M_block = [
-        o["M"] + csr[(r, c)] if (r, c) in csr else -1 for r in dadr for c in dadr
-    ]  # fmt: skip
-    return np.array(
-        [
-            n, len(fq), o["site_xpos"] + 3 * tcp, o["site_xmat"] + 9 * tcp,
-            o["cvel"] + 6 * body, o["subtree_com"] + 3 * root,
-            *(o["qpos"] + a for a in qadr), *(o["qvel"] + a for a in dadr),
-            *(o["qfrc_bias"] + a for a in dadr),
-            *(o["cdof"] + 6 * a if a in chain else -1 for a in dadr),
-            *M_block, *(o["qpos"] + a for a in fq), *(o["qvel"] + a for a in fd),
-        ],
-        dtype=np.intp,
-    )  # fmt: skip
+    sizes = {"n": n, "f": len(fq)}
+    idx = np.zeros(LAYOUT.size("index", **sizes), dtype=np.intp)
+    v = LAYOUT.views("index", idx, LAYOUT.offsets(**sizes), **sizes)
+    v["site_xpos_at"][...] = o["site_xpos"] + 3 * tcp
+    v["site_xmat_at"][...] = o["site_xmat"] + 9 * tcp
+    v["cvel_at"][...] = o["cvel"] + 6 * body
+    v["subtree_com_at"][...] = o["subtree_com"] + 3 * root
+    v["qpos_at"][:] = [o["qpos"] + a for a in qadr]
+    v["qvel_at"][:] = [o["qvel"] + a for a in dadr]
+    v["qfrc_bias_at"][:] = [o["qfrc_bias"] + a for a in dadr]
+    v["cdof_at"][:] = [o["cdof"] + 6 * a if a in chain else -1 for a in dadr]
+    v["M_at"].flat[:] = [o["M"] + csr[(r, c)] if (r, c) in csr else -1 for r in dadr for c in dadr]
+    v["finger_qpos_at"][:] = [o["qpos"] + a for a in fq]
+    v["finger_qvel_at"][:] = [o["qvel"] + a for a in fd]
+    return idx
 
 
 @jit.njit
@@ -426,9 +465,8 @@ def _warm_up_arm() -> None:
     if _arm_kernels_ready:
         return
     n = 7
-    idx = np.zeros(6 + 4 * n + n * n + 4, dtype=np.intp)
-    idx[0], idx[1] = n, 2
-    _gather_state(np.zeros(64), idx, _new_state(n, 2)[1])
+    _, buf, at = _new_state(n, 2)
+    _gather_state(np.zeros(64), np.zeros(LAYOUT.size("index", n=n, f=2), dtype=np.intp), buf, at)
     act = np.arange(n, dtype=np.intp)
     strided = np.zeros(2 * n)[::2]
     strided.flags.writeable = False
@@ -453,10 +491,19 @@ class Arm:
         compiled: :meth:`read_state` and :meth:`set_torque` run numba kernels
             (``None``: :data:`handoverkit.jit.ENABLED`), or the per-quantity
             methods and numpy; both give the same numbers, bit for bit.
+        span: how :meth:`read_state` reads MjData: through one span of its
+            buffer (``True``; the gather kernel), through the per-quantity
+            calls (``False``), or (``None``) the span where ``compiled`` and
+            :func:`span_verified`.
+
+    Attributes:
+        uses_span: whether :meth:`read_state` reads through the span.
 
     Raises:
         ConfigError: a named element is missing, or an arm joint is not a
             hinge or slide joint.
+        NotAvailableError: ``span=True`` but the fields :meth:`read_state`
+            reads are not laid out in one buffer of float64 (see :func:`_data_span`).
     """
 
     def __init__(
@@ -466,6 +513,7 @@ class Arm:
         handles: ArmHandles,
         *,
         compiled: bool | None = None,
+        span: bool | None = None,
     ) -> None:
         self.model = model
         self.data = data
@@ -498,6 +546,7 @@ class Arm:
             ]
         )
         self.tau_max = np.asarray(handles.torque_limits_Nm, dtype=float)
+        self._tau_shape = (n,)
         self._neg_tau_max = -self.tau_max
         self.q_min = np.asarray(handles.q_min, dtype=float)
         self.q_max = np.asarray(handles.q_max, dtype=float)
@@ -547,15 +596,37 @@ class Arm:
         self._compiled = jit.use_compiled(compiled)
         if self._compiled:
             _warm_up_arm()
-        self._state, self._state_buf = _new_state(n, self._fq.size)
-        span = _data_span(data) if self._compiled else None
-        self._span = None if span is None else span[0]
-        if span is not None:
+        self._state, self._state_buf, self._state_at = _new_state(n, self._fq.size)
+        want_span = self._compiled and span_verified() if span is None else span
+        found = _data_span(data) if want_span else None
+        if span and found is None:
+            raise NotAvailableError(
+                "Arm: span=True, but the MjData fields read_state reads are not in one "
+                f"float64 buffer (MuJoCo {mujoco.__version__}); use span=False"
+            )
+        if found is not None:
+            _warm_up_arm()
+        self._span = None if found is None else found[0]
+        self.uses_span = self._span is not None
+        if found is not None:
             self._state_idx = _state_index(
-                model, span[1], self._tcp, [int(model.jnt_qposadr[j]) for j in jids],
+                model, found[1], self._tcp, [int(model.jnt_qposadr[j]) for j in jids],
                 cols.tolist(), self._fq.tolist(), self._fd.tolist(),
             )  # fmt: skip
+        # Views of data's arrays for the per-tick reads: MjData allocates its
+        # buffer once, so they stay valid (and current) for the data's lifetime.
         self._ctrl = data.ctrl
+        self._qpos = data.qpos
+        self._site_rows = {
+            site: (data.site_xpos[site], data.site_xmat[site])
+            for site in (self._tcp, self._flange, self._ft)
+        }
+        self._q_view: np.ndarray | None = None
+        if isinstance(self._qadr, slice):
+            self._q_view = data.qpos[self._qadr]
+        self._ft_view: np.ndarray | None = None  # force and torque readings, when adjacent
+        if self._ft_f >= 0 and self._ft_t == self._ft_f + 3:
+            self._ft_view = data.sensordata[self._ft_f : self._ft_f + 6]
         self._fa_pair = (int(self._fa[0]), int(self._fa[1])) if self._fa.size == 2 else None
         self._act_idx = np.arange(model.nu, dtype=np.intp)[self._act]
 
@@ -567,7 +638,9 @@ class Arm:
 
     def q(self) -> np.ndarray:
         """Arm joint positions, ``(n,)``, rad (a copy)."""
-        return self.data.qpos[self._qadr].copy()
+        if self._q_view is not None:
+            return self._q_view.copy()
+        return self._qpos[self._qadr]  # an index array: a copy
 
     def dq(self) -> np.ndarray:
         """Arm joint velocities, ``(n,)``, rad/s (a copy)."""
@@ -586,8 +659,9 @@ class Arm:
         return self._site_pose(self._ft)
 
     def _site_pose(self, site: int) -> tuple[np.ndarray, np.ndarray]:
-        mujoco.mju_mat2Quat(self._quat, self.data.site_xmat[site])
-        return self.data.site_xpos[site].copy(), self._quat.copy()
+        xpos, xmat = self._site_rows[site]
+        mujoco.mju_mat2Quat(self._quat, xmat)
+        return xpos.copy(), self._quat.copy()
 
     def tcp_twist(self) -> np.ndarray:
         """TCP twist ``[v; omega]``, ``(6,)``, m/s and rad/s, world frame, at the TCP origin."""
@@ -637,7 +711,7 @@ class Arm:
         """
         st = self._state
         if self._span is not None:
-            _gather_state(self._span, self._state_idx, self._state_buf)
+            _gather_state(self._span, self._state_idx, self._state_buf, self._state_at)
             return st
         st.p_world_tcp[:], st.q_world_tcp[:] = self.tcp_pose()
         st.twist_tcp[:] = self.tcp_twist()
@@ -664,10 +738,10 @@ class Arm:
             InputError: wrong shape or non-finite values (nothing is written).
         """
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (self.n_joints,):
+        if tau.shape != self._tau_shape:
             raise InputError(f"Arm.set_torque: expected shape ({self.n_joints},), got {tau.shape}")
         if self._compiled:  # any float64 layout converts (see _warm_up_arm)
-            out = np.empty(self.n_joints)
+            out = np.empty(self._tau_shape)
             if _clip_torque(tau, self.tau_max, self._ctrl, self._act_idx, out):
                 return out
             raise InputError(f"Arm.set_torque: expected finite torques, got {tau!r}")
@@ -778,6 +852,8 @@ class Arm:
         """
         if self._ft_f < 0:
             raise NotAvailableError(f"Arm: arm {self.handles.prefix!r} has no F/T sensor")
+        if self._ft_view is not None:
+            return np.negative(self._ft_view)
         out = np.empty(6)
         out[:3] = self.data.sensordata[self._ft_f : self._ft_f + 3]
         out[3:] = self.data.sensordata[self._ft_t : self._ft_t + 3]

@@ -1,31 +1,42 @@
-"""Contact bookkeeping: who touches the object, with what wrench.
+"""Contact bookkeeping: who touches the object, with what wrench, and what each finger pad feels.
 
 Once per physics step the world asks a :class:`ContactMonitor` for
 
 * the wrench each party's hand applies on the object, about the object's
   centre of mass in the world frame (ground truth for scoring, seed 000
-  eq. 2, and the source of the simulated tactile pads);
-* each finger pad's normal and tangential force (what a tactile pad or a
-  finger-force sensor measures);
-* whether the object touches anything but the hands (a drop) and whether
-  the two parties' bodies touch each other (a collision).
+  eq. 2), and whether each party touches the object;
+* each finger pad's normal and tangential force: what a tactile pad or a
+  finger-force sensor measures, so the sum over *every* contact on the pad
+  geom (the object, another party's hand or body, the party's own other
+  geoms, the environment). Which body the pad touched is not part of the
+  reading; it is ground truth, kept in ``touching`` and ``wrench_on_object``;
+* whether the object touches anything but the parties (a drop) and whether
+  two different parties' geoms touch each other (a collision).
+
+Any number of parties, with any names (``PartyGeoms``); a party is a set of
+geoms (typically a body's subtree, :func:`subtree_geoms`) and its pads.
 
 Forces come from MuJoCo's constraint solution. With an elliptic friction
 cone the ``efc_force`` rows of a contact are exactly its force (normal, two
 tangential, then torsional and rolling torques) in the contact frame, whose
 first axis is the normal pointing from ``geom1`` to ``geom2``; the force acts
-on ``geom2`` (and its opposite on ``geom1``).
+on ``geom2`` (and its opposite on ``geom1``). A pad's normal force is the sum
+of ``|f_n|`` over its contacts; its tangential force is the norm of the sum of
+the tangential forces on it (world frame). A flex (geom id -1) counts as the
+environment.
 
 Two implementations compute the same thing: the scalar Python loop of
 :meth:`ContactMonitor.update` with ``compiled=False`` is the reference; the
-default (:mod:`handoverkit.jit`) is a numba kernel over the raw contact arrays
-that writes into the monitor's preallocated buffers. With the kernel, the
-:class:`ContactState` returned is the same object each time, updated in place:
-it is valid until the next ``update()``; copy what you keep.
+default (:mod:`handoverkit.jit`) is a numba kernel, :func:`_classify`, over
+the raw contact arrays, with the monitor's tables and outputs packed as
+:data:`LAYOUT` says. With the kernel, the :class:`ContactState` returned is
+the same object each time, updated in place: it is valid until the next
+``update()``; copy what you keep.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -33,6 +44,7 @@ import mujoco
 import numpy as np
 
 from handoverkit import jit
+from handoverkit.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -53,73 +65,88 @@ class ContactState:
     caller copies what it keeps and never writes into it.
     """
 
-    wrench_on_object: dict[str, np.ndarray]  # party -> (6,) about the CoM, world
+    wrench_on_object: dict[str, np.ndarray]  # party -> (6,) about the CoM, world, N and N m
     touching: dict[str, bool]  # party -> touches the object
-    pad_normal_N: dict[str, np.ndarray]  # party -> (n_pads,)
-    pad_tangential_N: dict[str, np.ndarray]  # party -> (n_pads,)
+    pad_normal_N: dict[str, np.ndarray]  # party -> (n_pads,), every contact on each pad
+    pad_tangential_N: dict[str, np.ndarray]  # party -> (n_pads,), every contact on each pad
     object_on_environment: bool
-    parties_collide: bool
+    parties_collide: bool  # geoms of two different parties touch
+
+
+ENVIRONMENT = -1
+"""Owner of a geom no party lists (and of a flex)."""
+OBJECT = -2
+"""Owner of the object's geoms."""
+MAX_COMPILED_PARTIES = 61
+"""The kernel reports "party i touches the object" as bit ``2 + i`` of an int64."""
+
+LAYOUT = jit.Layout(
+    # int64: the object's body, the number of pads, and per geom its owner (party
+    # index, ENVIRONMENT or OBJECT) and its pad slot (-1: not a pad)
+    table=(("object_body", ()), ("n_pads", ()), ("owner", ("geoms",)), ("pad", ("geoms",))),
+    # float64, overwritten by each update: the wrench of each party on the object,
+    # each pad's normal and tangential force, then the sum of its tangential forces
+    out=(
+        ("wrench", ("parties", 6)), ("pad_normal", ("pads",)), ("pad_tangential", ("pads",)),
+        ("pad_force", ("pads", 3)),
+    ),
+)  # fmt: skip
+"""The one layout of the contact kernel's table and output."""
+
+_BODY, _N_PADS, _OWNER, _PAD = map(LAYOUT.index, ("object_body", "n_pads", "owner", "pad"))
+_WRENCH, _PAD_N, _PAD_T, _PAD_F = map(
+    LAYOUT.index, ("wrench", "pad_normal", "pad_tangential", "pad_force")
+)
 
 
 @jit.njit
 def _classify(
     efc_force: np.ndarray,
-    geom: np.ndarray,
-    frame: np.ndarray,
-    pos: np.ndarray,
-    dim: np.ndarray,
-    efc_address: np.ndarray,
+    contact: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     xipos: np.ndarray,
-    body: int,
     table: np.ndarray,
     out: np.ndarray,
-    n_pad: int,
-    half: float,
+    at: np.ndarray,
 ) -> int:
     """The reference loop of :meth:`ContactMonitor.update` (elliptic cones) as a kernel.
 
     Args:
         efc_force: ``data.efc_force``, ``(nefc,)``.
-        geom, frame, pos, dim, efc_address: ``data.contact``'s fields, ``(ncon, ...)``.
-        xipos: ``data.xipos``, ``(nbody, 3)``; row ``body`` is the object's CoM.
-        body: the object's body id.
-        table: ``(2, ngeom)`` int: each geom's owner (party index, -1 environment,
-            -2 object) and its pad slot (-1: not a pad).
-        out: ``(6 n_par + 5 n_pad,)`` output, overwritten: the wrench of each
-            party, each pad's normal force, its tangential force, then scratch.
-        n_pad: number of pad slots.
-        half: 0.5, the exponent of the pads' tangential norm. Passed at run
-            time so the compiler keeps libm's ``pow`` (what the reference's
-            ``** 0.5`` calls) instead of a ``sqrt`` that differs in the last bit.
+        contact: ``data.contact``'s ``geom (ncon, 2), frame (ncon, 9), pos (ncon,
+            3), dim (ncon,), efc_address (ncon,)``.
+        xipos: ``data.xipos``, ``(nbody, 3)``; the object's row is its CoM.
+        table: the monitor's int64 table (:data:`LAYOUT`).
+        out: the output vector (:data:`LAYOUT`), overwritten.
+        at: where each field of ``table`` and ``out`` starts.
 
     Returns:
         Flags: bit 0 object on the environment, bit 1 parties collide, bit
         ``2 + i`` party ``i`` touches the object.
     """
-    n_out = out.shape[0]
-    for j in range(n_out):
+    geom, frame, pos, dim, efc_address = contact
+    for j in range(out.shape[0]):
         out[j] = 0.0
-    pn = n_out - 5 * n_pad  # = 6 n_par
-    pt = pn + n_pad
-    ps = pt + n_pad
+    ow, pn, pt, pf = at[_WRENCH], at[_PAD_N], at[_PAD_T], at[_PAD_F]
+    oo, op = at[_OWNER], at[_PAD]
+    n_pad = table[at[_N_PADS]]
     nefc = efc_force.shape[0]
+    body = table[at[_BODY]]
     cx, cy, cz = xipos[body, 0], xipos[body, 1], xipos[body, 2]
     flags = 0
     for i in range(geom.shape[0]):
-        g1, g2 = geom[i, 0], geom[i, 1]  # -1 (a flex) wraps around, as in the reference
-        o1, o2 = table[0, g1], table[0, g2]
-        if o1 >= 0 and o2 >= 0:
-            if o1 != o2:
-                flags |= 2
-            continue
-        if (o1 == -2) == (o2 == -2):
-            continue
-        if o1 == -2:
-            other, g_party = o2, g2
-        else:
-            other, g_party = o1, g1
-        if other == -1:
+        g1, g2 = geom[i, 0], geom[i, 1]
+        o1 = table[oo + g1] if g1 >= 0 else ENVIRONMENT
+        o2 = table[oo + g2] if g2 >= 0 else ENVIRONMENT
+        k1 = table[op + g1] if g1 >= 0 else -1
+        k2 = table[op + g2] if g2 >= 0 else -1
+        if o1 >= 0 and o2 >= 0 and o1 != o2:
+            flags |= 2
+        on_object = (o1 == OBJECT) != (o2 == OBJECT)
+        other = o2 if o1 == OBJECT else o1  # the side that is not the object
+        if on_object and other == ENVIRONMENT:
             flags |= 1
+        held = on_object and other >= 0
+        if not held and k1 < 0 and k2 < 0:
             continue
         adr = efc_address[i]
         if adr < 0:
@@ -128,58 +155,72 @@ def _classify(
         fn = efc_force[adr] if n > 0 else 0.0
         ft1 = efc_force[adr + 1] if n > 1 else 0.0
         ft2 = efc_force[adr + 2] if n > 2 else 0.0
-        m0 = efc_force[adr + 3] if n > 3 else 0.0
-        m1 = efc_force[adr + 4] if n > 4 else 0.0
-        m2 = efc_force[adr + 5] if n > 5 else 0.0
         n0, n1, n2 = frame[i, 0], frame[i, 1], frame[i, 2]
         t10, t11, t12 = frame[i, 3], frame[i, 4], frame[i, 5]
         t20, t21, t22 = frame[i, 6], frame[i, 7], frame[i, 8]
-        sg = 1.0 if o2 == -2 else -1.0
-        tx = ft1 * t10 + ft2 * t20
+        tx = ft1 * t10 + ft2 * t20  # tangential force on geom2, world
         ty = ft1 * t11 + ft2 * t21
         tz = ft1 * t12 + ft2 * t22
-        fx = sg * (fn * n0 + tx)
-        fy = sg * (fn * n1 + ty)
-        fz = sg * (fn * n2 + tz)
-        rx, ry, rz = pos[i, 0] - cx, pos[i, 1] - cy, pos[i, 2] - cz
-        w = 6 * other
-        out[w] += fx
-        out[w + 1] += fy
-        out[w + 2] += fz
-        out[w + 3] += ry * fz - rz * fy + sg * (m0 * n0 + m1 * t10 + m2 * t20)
-        out[w + 4] += rz * fx - rx * fz + sg * (m0 * n1 + m1 * t11 + m2 * t21)
-        out[w + 5] += rx * fy - ry * fx + sg * (m0 * n2 + m1 * t12 + m2 * t22)
-        flags |= 4 << other
-        k = table[1, g_party]
-        if k >= 0:
-            out[pn + k] += abs(fn)
-            out[ps + 3 * k] += tx
-            out[ps + 3 * k + 1] += ty
-            out[ps + 3 * k + 2] += tz
+        if held:
+            m0 = efc_force[adr + 3] if n > 3 else 0.0
+            m1 = efc_force[adr + 4] if n > 4 else 0.0
+            m2 = efc_force[adr + 5] if n > 5 else 0.0
+            sg = 1.0 if o2 == OBJECT else -1.0  # -> the party's force on the object
+            fx = sg * (fn * n0 + tx)
+            fy = sg * (fn * n1 + ty)
+            fz = sg * (fn * n2 + tz)
+            rx, ry, rz = pos[i, 0] - cx, pos[i, 1] - cy, pos[i, 2] - cz
+            w = ow + 6 * other
+            out[w] += fx
+            out[w + 1] += fy
+            out[w + 2] += fz
+            out[w + 3] += ry * fz - rz * fy + sg * (m0 * n0 + m1 * t10 + m2 * t20)
+            out[w + 4] += rz * fx - rx * fz + sg * (m0 * n1 + m1 * t11 + m2 * t21)
+            out[w + 5] += rx * fy - ry * fx + sg * (m0 * n2 + m1 * t12 + m2 * t22)
+            flags |= 4 << other
+        if k1 >= 0:  # the force on geom1 is the opposite
+            out[pn + k1] += abs(fn)
+            out[pf + 3 * k1] -= tx
+            out[pf + 3 * k1 + 1] -= ty
+            out[pf + 3 * k1 + 2] -= tz
+        if k2 >= 0:
+            out[pn + k2] += abs(fn)
+            out[pf + 3 * k2] += tx
+            out[pf + 3 * k2 + 1] += ty
+            out[pf + 3 * k2 + 2] += tz
     for k in range(n_pad):
-        a, b, c = out[ps + 3 * k], out[ps + 3 * k + 1], out[ps + 3 * k + 2]
-        out[pt + k] = (a * a + b * b + c * c) ** half
+        a, b, c = out[pf + 3 * k], out[pf + 3 * k + 1], out[pf + 3 * k + 2]
+        out[pt + k] = math.sqrt(a * a + b * b + c * c)
     return flags
 
 
-def _warm_up_classify() -> None:
-    """Compile (or load) both layouts ``data.contact`` hands over.
+_classify_ready = False
 
-    One contact gives contiguous views, several give strided ones (rows of
-    the ``mjContact`` struct array): two specialisations.
+
+def _warm_up_classify() -> None:
+    """Compile (or load) the kernel once per process, then freeze its types.
+
+    One specialisation, with ``data.contact``'s fields typed "any layout":
+    several contacts give strided views (rows of the ``mjContact`` struct
+    array), one contact contiguous ones, which convert. Another type raises
+    ``TypeError`` at the call and the monitor runs the reference.
     """
-    table = np.array([[-1, 0, -2, 1], [-1, 0, -1, 0]], dtype=np.int64)
-    out = np.zeros(6 * 2 + 5 * 1)
-    xipos = np.zeros((3, 3))
-    efc = np.ones(8)
-    for rows, step in ((1, 1), (2, 2)):
-        n = rows * step
-        geom = np.tile(np.array([[1, 2, 0, 0]], dtype=np.int32), (n, 1))[::step, :2]
-        frame = np.tile(np.eye(3).ravel(), (n, 2))[::step, :9]
-        pos = np.zeros((n, 4))[::step, :3]
-        dim = np.full(n, 4, dtype=np.int32)[::step]
-        adr = np.zeros(n, dtype=np.int32)[::step]
-        _classify(efc, geom, frame, pos, dim, adr, xipos, 2, table, out, 1, 0.5)
+    global _classify_ready
+    if _classify_ready:
+        return
+    at = LAYOUT.offsets(geoms=3, parties=2, pads=1)
+    table = np.zeros(LAYOUT.size("table", geoms=3), dtype=np.int64)
+    out = np.zeros(LAYOUT.size("out", parties=2, pads=1))
+    rows = 4  # two contacts, every other row: strided views
+    geom = np.tile(np.array([[1, 2, 0, 0]], dtype=np.int32), (rows, 1))[::2, :2]
+    frame = np.tile(np.eye(3).ravel(), (rows, 2))[::2, :9]
+    pos = np.zeros((rows, 4))[::2, :3]
+    dim = np.full(rows, 4, dtype=np.int32)[::2]
+    adr = np.zeros(rows, dtype=np.int32)[::2]
+    _classify(np.ones(8), (geom, frame, pos, dim, adr), np.zeros((3, 3)), table, out, at)
+    if hasattr(_classify, "disable_compile"):  # a numba dispatcher
+        _classify.disable_compile()
+    _classify_ready = True
 
 
 jit.on_warm_up(_warm_up_classify)
@@ -201,12 +242,14 @@ class ContactMonitor:
         model: compiled model (elliptic cone expected; pyramidal cones are
             handled through ``mj_contactForce``).
         object_body: body id of the free object.
-        parties: geoms of each party (at most a few).
+        parties: geoms of each party, any number, names unique.
         compiled: use the numba kernel (``None``: :data:`handoverkit.jit.ENABLED`);
-            ``False`` runs the reference loop. Pyramidal cones, and pads listed
-            by a party that does not own them, always run the reference.
+            ``False`` runs the reference loop. Pyramidal cones, and more than
+            :data:`MAX_COMPILED_PARTIES` parties, always run the reference.
 
     Raises:
+        ConfigError: two parties with one name, a geom in two parties, a pad
+            listed twice, or a geom id the model does not have.
         NotAvailableError: ``compiled=True`` without numba.
     """
 
@@ -221,66 +264,80 @@ class ContactMonitor:
         self.model = model
         self.object_body = int(object_body)
         self.parties = tuple(parties)
+        self._names = tuple(p.name for p in self.parties)
         self._object_geoms = subtree_geoms(model, self.object_body)
         n = model.ngeom
-        # owner[g] = index of the party owning geom g, -1 for the environment,
-        # -2 for the object.
-        self._owner = np.full(n, -1, dtype=int)
-        for i, p in enumerate(self.parties):
-            self._owner[list(p.geoms)] = i
-        self._owner[list(self._object_geoms)] = -2
-        self._pad_of_geom = np.full(n, -1, dtype=int)
-        for p in self.parties:
-            for k, g in enumerate(p.pads):
-                self._pad_of_geom[int(g)] = k
-        self._names = tuple(p.name for p in self.parties)
-        self._pads_per = tuple(len(p.pads) for p in self.parties)
+        # owner[g]: index of the party owning geom g, ENVIRONMENT, or OBJECT;
+        # pad[g]: the pad slot of geom g (parties' pads one after another), -1 if none.
+        self._owner = np.full(n, ENVIRONMENT, dtype=np.int64)
+        self._pad = np.full(n, -1, dtype=np.int64)
+        self._pad_slices: list[slice] = []
+        self._check_and_fill()
         self._owner_list = self._owner.tolist()
-        self._pad_list = self._pad_of_geom.tolist()
+        self._pad_list = self._pad.tolist()
+        self._n_pad = sum(len(p.pads) for p in self.parties)
         self._elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
         self._f6 = np.zeros(6)
-        self._compiled = jit.use_compiled(compiled) and self._elliptic and self._pads_regular()
+        self._compiled = (
+            jit.use_compiled(compiled)
+            and self._elliptic
+            and len(self.parties) <= MAX_COMPILED_PARTIES
+        )
         if self._compiled:
+            _warm_up_classify()
             self._init_buffers()
 
-    def _pads_regular(self) -> bool:
-        """Whether each pad geom a party can touch with is listed only by its owner.
-
-        The kernel keeps one slot per listed pad; a pad geom owned by another
-        party (a malformed :class:`PartyGeoms`) keeps the reference loop and
-        its behaviour.
-        """
-        lister = np.full(self.model.ngeom, -1, dtype=int)
+    def _check_and_fill(self) -> None:
+        """The owner and pad tables, and the :class:`ConfigError` of a malformed description."""
+        where = "ContactMonitor"
+        n = self.model.ngeom
+        if len(set(self._names)) != len(self._names):
+            raise ConfigError(f"{where}: party names must be unique, got {self._names}")
+        slot = 0
         for i, p in enumerate(self.parties):
-            lister[[int(g) for g in p.pads]] = i
-        own = self._owner
-        touchable = (self._pad_of_geom >= 0) & (own >= 0)
-        return bool(np.all(own[touchable] == lister[touchable]))
+            for g in (*p.geoms, *p.pads):
+                if not 0 <= int(g) < n:
+                    raise ConfigError(
+                        f"{where}: party {p.name!r} lists geom {g}, the model has 0..{n - 1}"
+                    )
+            for g in p.geoms:
+                if self._owner[g] != ENVIRONMENT:
+                    other = self._names[self._owner[g]]
+                    raise ConfigError(
+                        f"{where}: geom {g} is in parties {other!r} and {p.name!r}; "
+                        "each geom belongs to at most one party"
+                    )
+                self._owner[g] = i
+            for g in p.pads:
+                if self._pad[g] >= 0:
+                    raise ConfigError(f"{where}: pad geom {g} is listed twice")
+                self._pad[g] = slot
+                slot += 1
+            self._pad_slices.append(slice(slot - len(p.pads), slot))
+        self._owner[list(self._object_geoms)] = OBJECT
 
     def _init_buffers(self) -> None:
-        """Tables and output buffer of the kernel, and the state it updates in place."""
+        """The kernel's table and output vector, and the state it updates in place."""
         n_par = len(self.parties)
-        offsets = np.concatenate(([0], np.cumsum(self._pads_per, dtype=int)))
-        n_pad = int(offsets[-1])
-        slot = np.full(self.model.ngeom, -1, dtype=np.int64)
-        for i, p in enumerate(self.parties):
-            for k, g in enumerate(p.pads):
-                slot[int(g)] = offsets[i] + k
-        # Rows: owner of each geom, global pad slot of each geom (-1: not a pad).
-        self._table = np.ascontiguousarray(np.stack((self._owner, slot)), dtype=np.int64)
-        self._n_pad = n_pad
-        # [wrench (n_par, 6) | pad normal (n_pad) | pad tangential (n_pad) | scratch (n_pad, 3)]
-        self._out = np.zeros(6 * n_par + 5 * n_pad)
-        out = self._out
-        pn, pt = 6 * n_par, 6 * n_par + n_pad
+        sizes = {"geoms": self.model.ngeom, "parties": n_par, "pads": self._n_pad}
+        self._at = LAYOUT.offsets(**sizes)
+        self._table = np.zeros(LAYOUT.size("table", **sizes), dtype=np.int64)
+        t = LAYOUT.views("table", self._table, self._at, **sizes)
+        t["object_body"][...] = self.object_body
+        t["n_pads"][...] = self._n_pad
+        t["owner"][:] = self._owner
+        t["pad"][:] = self._pad
+        self._out = np.zeros(LAYOUT.size("out", **sizes))
+        v = LAYOUT.views("out", self._out, self._at, **sizes)
         self._state = ContactState(
-            wrench_on_object={n: out[6 * i : 6 * i + 6] for i, n in enumerate(self._names)},
-            touching={n: False for n in self._names},
+            wrench_on_object={n: v["wrench"][i] for i, n in enumerate(self._names)},
+            touching=dict.fromkeys(self._names, False),
             pad_normal_N={
-                n: out[pn + offsets[i] : pn + offsets[i + 1]] for i, n in enumerate(self._names)
+                n: v["pad_normal"][s] for n, s in zip(self._names, self._pad_slices, strict=True)
             },
             pad_tangential_N={
-                n: out[pt + offsets[i] : pt + offsets[i + 1]] for i, n in enumerate(self._names)
+                n: v["pad_tangential"][s]
+                for n, s in zip(self._names, self._pad_slices, strict=True)
             },
             object_on_environment=False,
             parties_collide=False,
@@ -288,10 +345,10 @@ class ContactMonitor:
         self._flags = 0
         self._touch_bits = tuple((n, 4 << i) for i, n in enumerate(self._names))
         self._data: mujoco.MjData | None = None  # the last data the kernel accepted
-        self._tail: tuple = ()  # its xipos (a view that never moves), the object, tables, output
-        # The kernel's arguments after efc_force (data.contact's fields, then
-        # self._tail), valid while data.ncon == self._ncon.
-        self._args: tuple = ()
+        self._xipos = np.zeros((0, 3))  # its xipos (a view that never moves)
+        # data.contact's fields for the kernel, valid while data.ncon == self._ncon
+        self._contact: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None
+        self._contact = None
         self._ncon = -1
         self._views_move = False  # data.contact's fields moved: fetch them every time
 
@@ -305,12 +362,14 @@ class ContactMonitor:
         ok = data.geom_xpos.shape[0] == self.model.ngeom and xipos.shape[0] == self.model.nbody
         if ok:
             self._data = data
-            self._tail = (xipos, self.object_body, self._table, self._out, self._n_pad, 0.5)
-            self._args, self._ncon = (), -1
+            self._xipos = xipos
+            self._contact, self._ncon = None, -1
         return ok
 
-    def _views(self, data: mujoco.MjData, ncon: int) -> tuple:
-        """The kernel's arguments after efc_force for ``ncon`` contacts.
+    def _views(
+        self, data: mujoco.MjData, ncon: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``data.contact``'s fields for ``ncon`` contacts, the kernel's ``contact`` tuple.
 
         MuJoCo keeps the contacts at the start of the data's arena
         (``mj_clearEfc``: ``d->contact = d->arena``), so the views of their
@@ -320,12 +379,13 @@ class ContactMonitor:
         """
         con = data.contact
         geom = con.geom
-        if self._args:  # the last views (of at least one contact)
-            if geom.__array_interface__["data"][0] != self._args[0].__array_interface__["data"][0]:
+        if self._contact is not None:  # the last views (of at least one contact)
+            last = self._contact[0].__array_interface__["data"][0]
+            if geom.__array_interface__["data"][0] != last:
                 self._views_move = True
-        self._args = (geom, con.frame, con.pos, con.dim, con.efc_address, *self._tail)
+        self._contact = (geom, con.frame, con.pos, con.dim, con.efc_address)
         self._ncon = -1 if self._views_move else ncon
-        return self._args
+        return self._contact
 
     def update(self, data: mujoco.MjData) -> ContactState:
         """Classify ``data``'s current contacts (call after a step or mj_forward).
@@ -340,8 +400,15 @@ class ContactMonitor:
             return self._update_reference(data)
         ncon = data.ncon
         if ncon:
-            args = self._args if ncon == self._ncon else self._views(data, ncon)
-            flags = _classify(data.efc_force, *args)
+            contact = self._contact
+            if ncon != self._ncon or contact is None:
+                contact = self._views(data, ncon)
+            try:
+                flags = _classify(
+                    data.efc_force, contact, self._xipos, self._table, self._out, self._at
+                )
+            except TypeError:  # fields of a type the kernel was not compiled for
+                return self._update_reference(data)
         else:
             self._out.fill(0.0)
             flags = 0
@@ -364,8 +431,8 @@ class ContactMonitor:
         n_par = len(self.parties)
         wrench = [[0.0] * 6 for _ in range(n_par)]
         touching = [False] * n_par
-        pad_n = [[0.0] * k for k in self._pads_per]
-        pad_t = [[[0.0, 0.0, 0.0] for _ in range(k)] for k in self._pads_per]
+        pad_n = [0.0] * self._n_pad
+        pad_f = [[0.0, 0.0, 0.0] for _ in range(self._n_pad)]  # tangential force on each pad
         on_env = False
         collide = False
         ncon = data.ncon
@@ -379,17 +446,19 @@ class ContactMonitor:
             frames = None
             for i in range(ncon):
                 g1, g2 = geoms[i]
-                o1, o2 = owner[g1], owner[g2]
-                if o1 >= 0 and o2 >= 0:
-                    if o1 != o2:
-                        collide = True
-                    continue
-                if (o1 == -2) == (o2 == -2):
-                    continue  # neither touches the object, or the object itself
-                other, g_party = (o2, g2) if o1 == -2 else (o1, g1)
-                if other == -1:
+                o1 = owner[g1] if g1 >= 0 else ENVIRONMENT  # -1: a flex
+                o2 = owner[g2] if g2 >= 0 else ENVIRONMENT
+                k1 = pad_of[g1] if g1 >= 0 else -1
+                k2 = pad_of[g2] if g2 >= 0 else -1
+                if o1 >= 0 and o2 >= 0 and o1 != o2:
+                    collide = True
+                on_object = (o1 == OBJECT) != (o2 == OBJECT)
+                other = o2 if o1 == OBJECT else o1  # the side that is not the object
+                if on_object and other == ENVIRONMENT:
                     on_env = True
-                    continue
+                held = on_object and other >= 0
+                if not held and k1 < 0 and k2 < 0:
+                    continue  # no force needed
                 if frames is None:
                     frames = con.frame.tolist()
                     poss = con.pos.tolist()
@@ -406,41 +475,45 @@ class ContactMonitor:
                 f += [0.0] * (6 - len(f))
                 n0, n1, n2, t10, t11, t12, t20, t21, t22 = frames[i]
                 fn, ft1, ft2 = f[0], f[1], f[2]
-                # Force on geom2, rotated to world (frame rows: normal, tangent1, tangent2).
-                sg = 1.0 if o2 == -2 else -1.0  # -> the party's force on the object
+                # The force on geom2, in the world frame (frame rows: normal, tangent1, tangent2).
                 tx = ft1 * t10 + ft2 * t20
                 ty = ft1 * t11 + ft2 * t21
                 tz = ft1 * t12 + ft2 * t22
-                fx = sg * (fn * n0 + tx)
-                fy = sg * (fn * n1 + ty)
-                fz = sg * (fn * n2 + tz)
-                px, py, pz = poss[i]
-                rx, ry, rz = px - cx, py - cy, pz - cz
-                m0, m1, m2 = f[3], f[4], f[5]
-                w = wrench[other]
-                w[0] += fx
-                w[1] += fy
-                w[2] += fz
-                w[3] += ry * fz - rz * fy + sg * (m0 * n0 + m1 * t10 + m2 * t20)
-                w[4] += rz * fx - rx * fz + sg * (m0 * n1 + m1 * t11 + m2 * t21)
-                w[5] += rx * fy - ry * fx + sg * (m0 * n2 + m1 * t12 + m2 * t22)
-                touching[other] = True
-                k = pad_of[g_party]
-                if k >= 0:
-                    pad_n[other][k] += abs(fn)
-                    pt = pad_t[other][k]
-                    pt[0] += tx
-                    pt[1] += ty
-                    pt[2] += tz
-        names = self._names
+                if held:
+                    sg = 1.0 if o2 == OBJECT else -1.0  # -> the party's force on the object
+                    fx = sg * (fn * n0 + tx)
+                    fy = sg * (fn * n1 + ty)
+                    fz = sg * (fn * n2 + tz)
+                    px, py, pz = poss[i]
+                    rx, ry, rz = px - cx, py - cy, pz - cz
+                    m0, m1, m2 = f[3], f[4], f[5]
+                    w = wrench[other]
+                    w[0] += fx
+                    w[1] += fy
+                    w[2] += fz
+                    w[3] += ry * fz - rz * fy + sg * (m0 * n0 + m1 * t10 + m2 * t20)
+                    w[4] += rz * fx - rx * fz + sg * (m0 * n1 + m1 * t11 + m2 * t21)
+                    w[5] += rx * fy - ry * fx + sg * (m0 * n2 + m1 * t12 + m2 * t22)
+                    touching[other] = True
+                if k1 >= 0:  # the force on geom1 is the opposite
+                    pad_n[k1] += abs(fn)
+                    p1 = pad_f[k1]
+                    p1[0] -= tx
+                    p1[1] -= ty
+                    p1[2] -= tz
+                if k2 >= 0:
+                    pad_n[k2] += abs(fn)
+                    p2 = pad_f[k2]
+                    p2[0] += tx
+                    p2[1] += ty
+                    p2[2] += tz
+        pad_t = [math.sqrt(a * a + b * b + c * c) for a, b, c in pad_f]
+        names, slices = self._names, self._pad_slices
         return ContactState(
             wrench_on_object={n: np.array(wrench[i]) for i, n in enumerate(names)},
             touching={n: touching[i] for i, n in enumerate(names)},
-            pad_normal_N={n: np.array(pad_n[i]) for i, n in enumerate(names)},
-            pad_tangential_N={
-                n: np.array([(a * a + b * b + c * c) ** 0.5 for a, b, c in pad_t[i]])
-                for i, n in enumerate(names)
-            },
+            pad_normal_N={n: np.array(pad_n[s]) for n, s in zip(names, slices, strict=True)},
+            pad_tangential_N={n: np.array(pad_t[s]) for n, s in zip(names, slices, strict=True)},
             object_on_environment=on_env,
             parties_collide=collide,
         )

@@ -3,7 +3,6 @@ synthetic handover stream that drives it."""
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
@@ -11,21 +10,21 @@ import pytest
 
 from handoverkit import jit
 from handoverkit.errors import ConfigError, HandoverError, InputError, PhysicsError, SensorError
+from handoverkit.estimation.ft_stream import (
+    SyntheticStreamParams,
+    ft_reading_from_hand_wrench,
+    synthetic_handover_stream,
+)
 from handoverkit.estimation.load_share import (
     FLAGS,
     LoadShareEstimator,
     LoadShareParams,
     hand_wrench_from_ft,
 )
-from handoverkit.mechanics import GRAVITY, split_wrench
-from handoverkit.metrics import passing_interval
+from handoverkit.mechanics import GRAVITY, motion_wrench, motion_wrench_series, split_wrench
+from handoverkit.metrics import passing_phase
 from handoverkit.motion.minimum_jerk import minimum_jerk
-from handoverkit.spatial import matrix_from_quat, quat_from_axis_angle, quat_slerp
-from handoverkit.estimation.ft_stream import (
-    SyntheticStreamParams,
-    ft_reading_from_hand_wrench,
-    synthetic_handover_stream,
-)
+from handoverkit.spatial import matrix_from_quat, quat_from_axis_angle, quat_mul, quat_slerp
 
 needs_numba = pytest.mark.skipif(not jit.ENABLED, reason=jit.REASON)
 
@@ -33,10 +32,10 @@ G = 9.81
 CAL_S = 0.5  # calibration window at the start of every synthetic stream
 
 
-def _calibrated(sp: SyntheticStreamParams, **overrides: object):
+def _calibrated(sp: SyntheticStreamParams, *, compiled: bool | None = None, **overrides: object):
     """A stream and an estimator calibrated on its first 0.5 s."""
     stream = synthetic_handover_stream(sp)
-    est = LoadShareEstimator(sp.load_share_params(**overrides))
+    est = LoadShareEstimator(sp.load_share_params(**overrides), compiled=compiled)
     cal = stream.t_s < CAL_S
     n_cal = int(np.count_nonzero(cal))
     est.calibrate(stream.wrench_ft[cal], stream.q_world_ft[0], t_end_s=stream.t_s[n_cal - 1])
@@ -287,10 +286,10 @@ def test_tracks_the_synthetic_alpha_ramp_under_0p05N_noise(seed: int) -> None:
     assert np.sqrt(np.mean(err**2)) < 0.03
     assert r["alpha"][-1] < 0.01  # the receiver holds it at the end
     # Passing phase (seed 000 VI-4, eps 0.05) of the estimate vs the truth: within 15 ms.
-    iv_hat = passing_interval(r["t"], r["alpha"])
-    iv_true = passing_interval(r["t"], truth)
-    assert iv_hat is not None and iv_true is not None
-    assert abs((iv_hat[1] - iv_hat[0]) - (iv_true[1] - iv_true[0])) < 0.015
+    d_hat = passing_phase(r["t"], r["alpha"]).duration_s
+    d_true = passing_phase(r["t"], truth).duration_s
+    assert d_hat is not None and d_true is not None
+    assert abs(d_hat - d_true) < 0.015
 
 
 def test_squeeze_shows_in_u_int_and_not_in_alpha() -> None:
@@ -381,9 +380,10 @@ def test_nan_samples_hold_the_last_estimate_and_are_flagged() -> None:
     assert np.abs(r["alpha"][good] - lagged[good]).max() < 0.02
 
 
-def test_every_kind_of_bad_sample_is_rejected_without_raising() -> None:
+@pytest.mark.parametrize("compiled", [pytest.param(True, marks=needs_numba), False])
+def test_every_kind_of_bad_sample_is_rejected_without_raising(compiled: bool) -> None:
     sp = SyntheticStreamParams(seed=10)
-    stream, est, n_cal = _calibrated(sp)
+    stream, est, n_cal = _calibrated(sp, compiled=compiled)
     w, q = stream.wrench_ft[n_cal], stream.q_world_ft[0]
     good = est.update(0.600, w, q)
     assert good.valid and good.flags == ""
@@ -396,6 +396,9 @@ def test_every_kind_of_bad_sample_is_rejected_without_raising() -> None:
         (0.606, np.r_[w[:5], np.inf], q, None, "nonfinite"),
         (0.607, w, np.r_[np.nan, q[1:]], None, "nonfinite"),
         (0.608, w, q, np.full(6, np.nan), "nonfinite"),
+        (0.6081, w, q, np.r_[0.0, 0.0, 0.0, 0.0, -np.inf, 0.0], "nonfinite"),
+        (0.6082, w, q, np.full(6, 1e200), "nonfinite"),  # finite, but its square is not
+        (0.6083, w, q, "abc", "shape"),
         (0.609, w, 1.1 * q, None, "quat"),
         (0.600, w, q, None, "time"),
         (float("nan"), w, q, None, "time"),
@@ -412,6 +415,9 @@ def test_every_kind_of_bad_sample_is_rejected_without_raising() -> None:
     assert est.update(float("nan"), None, q).stale_s == math.inf
     # A slightly denormalised quaternion (float32 round-off) is accepted and renormalised.
     assert est.update(0.611, w, q * (1 + 1e-5)).valid
+    # After the bad accelerations, a good one is used (the motion share appears).
+    e = est.update(0.612, w, q, np.r_[0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    assert e.valid and e.flags == "" and e.beta_f > 0.0
 
 
 def test_outlier_gate_rejects_a_spike_and_accepts_a_real_step() -> None:
@@ -648,3 +654,168 @@ def test_compiled_update_raises_the_same_error_before_calibration() -> None:
         est = LoadShareEstimator(compiled=compiled)
         with pytest.raises(HandoverError, match="not calibrated"):
             est.update(0.0, np.zeros(6), np.array([1.0, 0.0, 0.0, 0.0]))
+
+
+def _moving_stream(seed: int, inertia: tuple[float, float, float] | None = None):
+    """A hand that carries the object while the load passes to a partner, and its acceleration.
+
+    0.5 s static (the calibration), then 1.5 s in which the wrist turns by a
+    random rotation, the hand accelerates (random sinusoids, up to ~2 m/s^2
+    and ~8 rad/s^2), alpha ramps from 1 to 0 and the hand carries the same
+    share of the object's motion wrench, plus a squeeze and sensor noise.
+    Faults: NaN, inf and overflowing accelerations, NaN readings, spikes, a
+    stamp that does not advance, stretches without an acceleration (the
+    motion wrench decays), a gap longer than ``max_stale_s``.
+
+    Returns:
+        ``(params, t, w, q, acc, n_cal)`` with ``acc`` a list of ``(6,)`` or ``None``.
+    """
+    sp = SyntheticStreamParams(seed=seed)
+    params = sp.load_share_params(object_inertia_kgm2=inertia)
+    obj = params.rigid_object()
+    rng = np.random.default_rng(seed)
+    n, n_cal = 2000, 500
+    t = 1e-3 * np.arange(n)
+    q0 = np.asarray(sp.q_world_ft)
+    q1 = quat_mul(quat_from_axis_angle(rng.normal(0.0, 0.6, 3)), q0)
+    s = np.clip((t - 0.5) / 1.5, 0.0, 1.0)
+    q = quat_slerp(q0, q1, s)
+    R = matrix_from_quat(q)
+    freq = rng.uniform(1.0, 3.0, 6)
+    phase = rng.uniform(0.0, 2 * np.pi, 6)
+    amp = np.r_[[1.5] * 3, [6.0] * 3]
+    acc = amp * np.sin(2 * np.pi * freq * t[:, None] + phase) * (t[:, None] >= 0.5)
+    alpha = 1.0 - minimum_jerk(0.0, 1.0, 0.4, t - 1.0)[0]
+    g_o = np.r_[-obj.mass_kg * GRAVITY, 0.0, 0.0, 0.0]
+    u_mot = motion_wrench_series(obj, acc, np.zeros((n, 3)), R)
+    squeeze = np.zeros((n, 6))
+    squeeze[:, 0] = 1.5 * np.sin(np.pi * np.clip(t - 1.0, 0.0, 0.4) / 0.4) ** 2
+    u_hand = alpha[:, None] * (g_o + u_mot) + squeeze
+    w = ft_reading_from_hand_wrench(
+        u_hand, R, sp.hand_mass_kg, sp.p_ft_hand_com, sp.p_ft_grasp, acc[:, :3]
+    )
+    w += np.asarray(sp.bias_ft) + rng.normal(size=(n, 6)) * np.r_[[0.05] * 3, [0.002] * 3]
+    # Faults after the calibration.
+    late = np.arange(n_cal + 10, n - 10)
+    spikes = rng.choice(late, 12, replace=False)
+    w[spikes, :3] += rng.normal(0.0, 5.0, (12, 3))
+    w[rng.choice(late, 20, replace=False)] = np.nan
+    w[1500:1515] = np.nan  # 15 ms without a good sample: stale
+    t[900] = t[899]  # a stamp that does not advance
+    t[1700:] += 0.05  # a gap longer than max_stale_s
+    accs: list[np.ndarray | None] = list(acc)
+    for k in rng.choice(late, 20, replace=False):
+        accs[k] = np.full(6, np.nan)
+    for k in rng.choice(late, 5, replace=False):
+        accs[k] = np.r_[0.0, np.inf, 0.0, 0.0, 0.0, 0.0]
+    accs[1111] = np.full(6, 1e200)  # finite, but its square overflows
+    for k in (*range(1300, 1450), *rng.choice(late, 30, replace=False)):
+        accs[k] = None  # the motion wrench decays, and comes back
+    return params, t, w, q, accs, n_cal
+
+
+@needs_numba
+@pytest.mark.parametrize(
+    ("seed", "inertia", "overrides"),
+    [
+        (0, None, {}),
+        (1, (2e-3, 3e-3, 4e-3), {}),
+        (2, (1e-3, 2.5e-3, 3e-3), {"time_constant_s": 0.0}),
+        (3, None, {"outlier_sigma": 0.0}),
+        (4, (2e-3, 2e-3, 3.5e-3), {"outlier_max_consecutive": 1}),
+    ],
+)
+def test_compiled_update_equals_the_reference_on_random_moving_streams(
+    seed: int, inertia: tuple[float, float, float] | None, overrides: dict
+) -> None:
+    """Kernel vs reference with accelerations every tick (and bad ones): every field, the state."""
+    params, t, w, q, accs, n_cal = _moving_stream(seed, inertia)
+    params = LoadShareParams(**{**params.__dict__, **overrides})
+    ests = [LoadShareEstimator(params, compiled=c) for c in (True, False)]
+    for est in ests:
+        est.calibrate(w[:n_cal], q[0], t_end_s=t[n_cal - 1])
+    flags: set[str] = set()
+    betas = []
+    for k in range(n_cal, len(t)):
+        a, b = (est.update(t[k], w[k], q[k], accs[k]) for est in ests)
+        _assert_same_estimates(a, b)
+        flags.update(a.flags.split("|"))
+        betas.append(a.beta_f)
+        acc = accs[k]
+        if acc is not None and not math.isfinite(sum(x * x for x in acc.tolist())):
+            assert not a.valid and a.flags.startswith("nonfinite"), (k, a.flags)
+    assert {"", "nonfinite", "time", "stale"} <= flags
+    if overrides.get("outlier_sigma", 10.0) > 0:
+        assert "step" in flags or "outlier" in flags
+    # The motion share is exercised inside (0, 1), not only at its clamps.
+    beta_f = np.asarray(betas)
+    assert ((beta_f > 0.05) & (beta_f < 0.95)).sum() > 50 and (beta_f == 0.0).any()
+    for name in ("n_updates", "n_rejected", "n_outliers"):
+        assert getattr(ests[0], name) == getattr(ests[1], name), name
+    for name in ("_xu", "_xm"):
+        np.testing.assert_allclose(
+            getattr(ests[0], name), getattr(ests[1], name), rtol=1e-10, atol=1e-12
+        )
+    assert ests[0]._moving == ests[1]._moving
+
+
+@pytest.mark.parametrize("compiled", [pytest.param(True, marks=needs_numba), False])
+def test_turning_with_the_object_is_not_a_change_of_load(compiled: bool) -> None:
+    """A lone holder at a tilted wrist accelerating and turning: alpha 1, no internal wrench.
+
+    The hand supplies the whole motion wrench ``[m a; R J R^T omega_dot]`` of an
+    object with distinct principal moments, so the split gives it beta = 1 and
+    nothing internal; without the acceleration the same readings show the
+    inertial force and torque as internal wrench.
+    """
+    sp = SyntheticStreamParams(noise_force_N=0.0, noise_torque_Nm=0.0)
+    params = sp.load_share_params(object_inertia_kgm2=(2e-3, 3e-3, 4e-3))
+    obj = params.rigid_object()
+    q = quat_mul(quat_from_axis_angle(np.array([0.3, -0.5, 0.2])), np.asarray(sp.q_world_ft))
+    R = matrix_from_quat(q)
+    acc = np.array([0.5, -0.4, 0.3, 4.0, -6.0, 5.0])
+    u_mot = motion_wrench(obj, acc, np.zeros(3), R)
+    assert np.abs(u_mot[3:]).min() > 1e-3  # R J R^T is not isotropic: the rotation matters
+    g_o = np.r_[-obj.mass_kg * GRAVITY, 0.0, 0.0, 0.0]
+    args = (R, sp.hand_mass_kg, sp.p_ft_hand_com, sp.p_ft_grasp)
+    rest = ft_reading_from_hand_wrench(g_o, *args) + np.asarray(sp.bias_ft)
+    moving = ft_reading_from_hand_wrench(g_o + u_mot, *args, acc[:3]) + np.asarray(sp.bias_ft)
+    ests = [LoadShareEstimator(params, compiled=compiled) for _ in range(2)]
+    for est in ests:
+        est.calibrate(np.tile(rest, (100, 1)), q)
+    for k in range(300):
+        e1 = ests[0].update(1e-3 * k, moving, q, acc)
+        e0 = ests[1].update(1e-3 * k, moving, q)
+    assert e1.valid and e1.alpha == pytest.approx(1.0, abs=1e-9)
+    assert e1.beta_f == pytest.approx(1.0, abs=1e-9)
+    np.testing.assert_allclose(e1.u_int, 0.0, atol=1e-9)
+    # Without it: the object's motion wrench, plus the hand's inertial force m_h a
+    # misread as the hand's push, and its moment about the grasp point.
+    assert e0.beta_f == 0.0
+    m_h, a = sp.hand_mass_kg, acc[:3]
+    r_grasp_hand_com = R @ (np.asarray(sp.p_ft_hand_com) - np.asarray(sp.p_ft_grasp))
+    np.testing.assert_allclose(e0.u_int[:3], (obj.mass_kg + m_h) * a, atol=1e-9)
+    np.testing.assert_allclose(
+        e0.u_int[3:], u_mot[3:] + m_h * np.cross(r_grasp_hand_com, a), atol=1e-9
+    )
+
+
+@needs_numba
+def test_compiled_update_takes_any_float_arrays_with_one_compiled_type() -> None:
+    """Read-only, strided and list inputs give the reference's estimates, and the kernel
+    keeps the one type its warm-up compiled (no compile inside the loop)."""
+    from handoverkit.estimation import load_share
+
+    params, t, w, q, accs, n_cal = _moving_stream(5)
+    ests = [LoadShareEstimator(params, compiled=c) for c in (True, False)]
+    for est in ests:
+        est.calibrate(w[:n_cal], q[0], t_end_s=t[n_cal - 1])
+    for k in range(n_cal, n_cal + 200):
+        wk = np.repeat(w[k], 2)[::2]  # strided
+        qk = q[k].copy()
+        qk.flags.writeable = False
+        acc = accs[k]
+        ak = None if acc is None else (acc.tolist() if k % 2 else np.asfortranarray(acc[None])[0])
+        a, b = (est.update(t[k], wk, qk, ak) for est in ests)
+        _assert_same_estimates(a, b)
+    assert len(load_share._update_kernel.signatures) == 1  # type: ignore[attr-defined]

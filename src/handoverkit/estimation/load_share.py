@@ -65,11 +65,17 @@ sample against a 0.7 N gate). Calling :meth:`~LoadShareEstimator.update`
 before a calibration is a programming error and raises
 :class:`~handoverkit.errors.HandoverError`.
 
-Speed (:mod:`handoverkit.jit`): an accepted sample's algebra (the outlier
-gate, the inverse model, the low-pass and, without an acceleration, eq. 7)
-runs as one numba kernel, about 5 us per update instead of about 20 us; the
-numpy code is the reference (``compiled=False``) it is tested against. The
-validation and the flags are the same Python code on both paths.
+Speed (:mod:`handoverkit.jit`): a sample's checks after its shapes and an
+accepted sample's algebra (the outlier gate, the inverse model, the
+low-pass, the object's motion wrench when an acceleration is given, and the
+split of eq. 2, 6, 7) run as one numba kernel, :func:`_update_kernel`. It
+takes the sample's three arrays as they come and the estimator's state and
+parameters packed in two vectors described by one layout, :data:`LAYOUT`.
+An update then costs about 3 us with or without an acceleration, against
+about 20 us (45 us with one) for the numpy code
+(``benchmarks/bench_load_share.py``). The numpy code is the reference
+(``compiled=False``) that the kernel is tested against. The shape checks, the
+streaming calibration and the flags are the same Python code on both paths.
 """
 
 from __future__ import annotations
@@ -83,6 +89,7 @@ from handoverkit import jit
 from handoverkit.errors import ConfigError, HandoverError, InputError, PhysicsError, SensorError
 from handoverkit.mechanics import (
     GRAVITY,
+    MOTION_EPS,
     RigidObject,
     gravity_wrench,
     motion_wrench,
@@ -289,134 +296,266 @@ class LoadShareEstimate:
     flags: str
 
 
+# --------------------------------------------------------------------------- the compiled kernel
+
+LAYOUT = jit.Layout(
+    # The filter's state between samples, one copy for the kernel and the reference;
+    # then the kernel's scratch (it allocates nothing).
+    state=(
+        ("t_good", ()),  # s, stamp of the last accepted sample (-inf: none yet)
+        ("have_w_last", ()),  # 1 when w_last holds a reading the gate may compare with
+        ("run", ()),  # consecutive outliers so far
+        ("moving", ()),  # 1 while a motion wrench is given or has not decayed
+        ("xu", (6,)),  # filtered u_i, the hand's wrench on the object, world frame
+        ("w_last", (6,)),  # last accepted raw reading (the gate compares with it)
+        ("u", (6,)),  # unfiltered u_i of the last accepted sample
+        ("xm", (6,)),  # filtered u_mot, the object's motion wrench, world frame
+        ("u_mot", (6,)),  # unfiltered u_mot of the last accepted sample (0 without accel)
+        ("R", (3, 3)),  # scratch: R_world_ft
+        ("buf", (9,)),  # scratch: [R^T (g - a); w - bias]
+        ("u_s", (6,)),  # scratch: K @ buf, the hand's wrench on the object, sensor frame
+        ("jw", (6,)),  # scratch: R^T omega_dot, then J_com of it
+    ),
+    # Set at construction (the model) and by each calibration (the bias and the gate).
+    params=(
+        ("K", (6, 9)),  # inverse model: u_sensor_frame = K @ [R^T (g - a); w - bias]
+        ("bias", (6,)),  # N, N m; sensor bias
+        ("gate", (6,)),  # N, N m; the per-axis jump that is an outlier
+        ("gate_on", ()),  # 1 when the outlier gate is on
+        ("max_run", ()),  # outlier_max_consecutive
+        ("tau", ()),  # s, time_constant_s
+        ("max_stale", ()),  # s, max_stale_s
+        ("gravity", (3,)),  # m/s^2, GRAVITY
+        ("g_o", (6,)),  # N, the object's gravity wrench (a +z force)
+        ("mass", ()),  # kg, the object's mass
+        ("J_com", (3, 3)),  # kg m^2, its inertia about the CoM, sensor axes
+    ),
+)  # fmt: skip
+"""The one layout of :func:`_update_kernel`'s packed ``state`` and ``params``."""
+
+_AT = LAYOUT.offsets()
+"""Where each field starts (no size symbols: one table for every estimator)."""
+_OFFSET: dict[str, int] = dict(zip(LAYOUT.names, _AT.tolist(), strict=True))
+"""The same offsets by name, as Python ints (the reference's scalar state)."""
+
+# Positions in ``_AT`` of every field (compile-time constants in the kernel).
+_T_GOOD, _HAVE_W_LAST, _RUN, _MOVING, _XU, _W_LAST, _U, _XM, _U_MOT = map(
+    LAYOUT.index,
+    ("t_good", "have_w_last", "run", "moving", "xu", "w_last", "u", "xm", "u_mot"),
+)
+_R, _BUF, _U_S, _JW = map(LAYOUT.index, ("R", "buf", "u_s", "jw"))
+_K, _BIAS, _GATE, _GATE_ON, _MAX_RUN, _TAU, _MAX_STALE = map(
+    LAYOUT.index, ("K", "bias", "gate", "gate_on", "max_run", "tau", "max_stale")
+)
+_GRAVITY, _G_O, _MASS, _J_COM = map(LAYOUT.index, ("gravity", "g_o", "mass", "J_com"))
+
+_DECAYED = 1e-9  # N, N m: a filtered motion wrench below this on every axis has decayed
+
+_KERNEL_FLAGS = ("", "outlier", "step", "nonfinite", "quat", "time")
+"""The flag of each :func:`_update_kernel` code."""
+
+
+@jit.njit
+def _clamped_ratio(num: float, den: float) -> float:
+    """The clamp of eq. 6-7 as :func:`handoverkit.mechanics.split_wrench` has it."""
+    if den <= MOTION_EPS * MOTION_EPS:
+        return 0.0
+    r = num / den
+    if r < 0.0:
+        return 0.0
+    if r > 1.0:
+        return 1.0
+    return r
+
+
 @jit.njit
 def _update_kernel(
-    w0: float,
-    w1: float,
-    w2: float,
-    w3: float,
-    w4: float,
-    w5: float,
-    qw: float,
-    qx: float,
-    qy: float,
-    qz: float,
     t: float,
-    t_good: float,
-    have_w_last: bool,
-    gate_rejects: bool,
-    static: bool,
-    g_minus_a: np.ndarray,
-    const: np.ndarray,
+    wrench_ft: np.ndarray,
+    q_world_ft: np.ndarray,
+    accel_hand: np.ndarray,
     state: np.ndarray,
+    params: np.ndarray,
+    at: np.ndarray,
     out: np.ndarray,
     row: int,
 ) -> tuple[int, float, float, float]:
     """One sample of :meth:`LoadShareEstimator.update` once its shapes are checked.
 
-    The reference's checks in its order (non-finite reading or quaternion, a
-    quaternion off unit norm, a stamp that does not advance, the outlier gate),
-    then its algebra. Every argument is a float, a bool or an array the
-    estimator owns, so the types (and the one compiled specialisation) never
-    depend on the caller's arrays.
+    The reference's checks in its order (a non-finite reading, quaternion or
+    acceleration, a quaternion off unit norm, a stamp that does not advance,
+    the outlier gate), then its algebra: the inverse model, the low-pass of
+    the hand's wrench and of the object's motion wrench
+    (:func:`~handoverkit.mechanics.motion_wrench` with ``omega = 0``:
+    ``[m a; R J R^T omega_dot]``), and the split of eq. 2, 6, 7
+    (:func:`~handoverkit.mechanics.split_wrench`, in its order of
+    operations), inlined to eq. 7 alone when nothing moves.
 
     Args:
-        w0..w5: raw reading; qw..qz: sensor quaternion.
-        t, t_good: this sample's stamp and the last accepted one, s.
-        have_w_last: there is a last accepted reading for the gate.
-        gate_rejects: a jump is rejected (else it ends a run long enough to be
-            accepted as a step).
-        static: no motion wrench (eq. 7 is evaluated here).
-        g_minus_a: ``GRAVITY - a`` ``(3,)``, m/s^2.
-        const: ``[K | bias | gate | params]`` ``(6, 12)``: the inverse model
-            ``(6, 9)``, the sensor bias and the outlier gate per axis, and in
-            the last column the time constant, ``max_stale_s``, the object's
-            weight and whether the gate is on.
-        state: ``[xu; w_last; u]`` ``(3, 6)``: filtered and last unfiltered
-            wrench on the object, last accepted reading (updated in place).
-        out, row: ``out[row]`` ``(9,)`` is written with ``u_int`` (``[:6]``,
-            only when ``static``) and the filtered force on the object (``[6:9]``).
+        t: this sample's stamp, s.
+        wrench_ft: raw reading ``(6,)``.
+        q_world_ft: sensor quaternion ``(4,)``.
+        accel_hand: ``[a; omega_dot]`` ``(6,)``, or ``(0,)`` for none.
+        state: the estimator's state and the kernel's scratch (:data:`LAYOUT`),
+            updated in place when the sample is accepted (only ``run`` when it
+            is an outlier).
+        params: the estimator's parameters (:data:`LAYOUT`).
+        at: where each field of ``state`` and ``params`` starts (:data:`_AT`).
+        out, row: ``out[row]`` ``(9,)`` is written with ``u_int`` (``[:6]``)
+            and the filtered force on the object (``[6:9]``).
+
+    The three sample arrays are the caller's, C-contiguous, writable float64
+    (one compiled type), passed as they are: copying their 16 numbers into a
+    packed vector costs about 1 us in numpy, three more arguments 0.2 us.
 
     Returns:
-        ``(code, alpha_raw, alpha, k)``: ``code`` 0 for an accepted sample, 2
-        for a jump accepted as a step, and for a rejected one (nothing changed)
-        1 outlier, 3 non-finite, 4 quaternion, 5 time; the load shares (NaN
-        unless ``static``) and the low-pass gain used.
+        ``(code, alpha_raw, alpha, beta_f)``: ``code`` 0 for an accepted
+        sample, 2 for a jump accepted as a step, and for a rejected one
+        (nothing changed but ``run``) 1 outlier, 3 non-finite, 4 quaternion,
+        5 time; the estimate's scalars (NaN when rejected).
     """
     nan = math.nan
+    w, acc = wrench_ft, accel_hand
+    moved = acc.shape[0] == 6
+    qw, qx, qy, qz = q_world_ft[0], q_world_ft[1], q_world_ft[2], q_world_ft[3]
     n2 = qw * qw + qx * qx + qy * qy + qz * qz
-    w_sq = w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4 + w5 * w5
-    if not (math.isfinite(w_sq) and math.isfinite(n2)):
+    w_sq = 0.0
+    for i in range(6):
+        w_sq += w[i] * w[i]
+    a_sq = 0.0
+    if moved:
+        for i in range(6):
+            a_sq += acc[i] * acc[i]
+    if not (math.isfinite(w_sq) and math.isfinite(n2) and math.isfinite(a_sq)):
         return 3, nan, nan, nan
     if abs(n2 - 1.0) > _QUAT_TOL:
         return 4, nan, nan, nan
+    t_good = state[at[_T_GOOD]]
     if not (math.isfinite(t) and t > t_good):
         return 5, nan, nan, nan
-    tau, max_stale_s, weight_N = const[0, 11], const[1, 11], const[2, 11]
-    w = np.empty(6)
-    w[0], w[1], w[2], w[3], w[4], w[5] = w0, w1, w2, w3, w4, w5
+    # ---- outlier gate: a jump against the last accepted raw reading
+    o_wl, o_gate, o_run = at[_W_LAST], at[_GATE], at[_RUN]
     code = 0
-    if const[3, 11] > 0.0 and have_w_last and t - t_good <= max_stale_s:
+    if (
+        params[at[_GATE_ON]] > 0.0
+        and state[at[_HAVE_W_LAST]] > 0.0
+        and t - t_good <= params[at[_MAX_STALE]]
+    ):
         for i in range(6):
-            if abs(w[i] - state[1, i]) > const[i, 10]:
-                code = 1 if gate_rejects else 2
+            if abs(w[i] - state[o_wl + i]) > params[o_gate + i]:
+                state[o_run] += 1.0
+                if state[o_run] < params[at[_MAX_RUN]]:
+                    return 1, nan, nan, nan
+                code = 2
                 break
-        if code == 1:
-            return code, nan, nan, nan
+    state[o_run] = 0.0
+    state[at[_HAVE_W_LAST]] = 1.0
     for i in range(6):
-        state[1, i] = w[i]
+        state[o_wl + i] = w[i]
+    # ---- the hand's wrench on the object, world frame (module docstring)
     if n2 != 1.0:
         s = math.sqrt(n2)
         qw, qx, qy, qz = qw / s, qx / s, qy / s, qz / s
     xx, yy, zz = qx * qx, qy * qy, qz * qz
     xy, xz, yz = qx * qy, qx * qz, qy * qz
     wx, wy, wz = qw * qx, qw * qy, qw * qz
-    R = np.empty((3, 3))
-    R[0, 0], R[0, 1], R[0, 2] = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-    R[1, 0], R[1, 1], R[1, 2] = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-    R[2, 0], R[2, 1], R[2, 2] = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
-    buf = np.empty(9)  # [R^T (g - a); w - bias]
+    R = state[at[_R] : at[_R] + 9]  # spatial.matrix_from_quat, row-major
+    R[0], R[1], R[2] = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+    R[3], R[4], R[5] = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+    R[6], R[7], R[8] = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+    o_g, o_bias, o_K = at[_GRAVITY], at[_BIAS], at[_K]
+    buf, u_s = state[at[_BUF] : at[_BUF] + 9], state[at[_U_S] : at[_U_S] + 6]
+    ga0 = params[o_g] - acc[0] if moved else params[o_g]  # g - a
+    ga1 = params[o_g + 1] - acc[1] if moved else params[o_g + 1]
+    ga2 = params[o_g + 2] - acc[2] if moved else params[o_g + 2]
     for j in range(3):
-        buf[j] = R[0, j] * g_minus_a[0] + R[1, j] * g_minus_a[1] + R[2, j] * g_minus_a[2]
+        buf[j] = R[j] * ga0 + R[3 + j] * ga1 + R[6 + j] * ga2
     for j in range(6):
-        buf[3 + j] = w[j] - const[j, 9]
-    u_s = np.empty(6)  # K @ buf: the wrench on the object, sensor frame
+        buf[3 + j] = w[j] - params[o_bias + j]
     for i in range(6):
-        acc = 0.0
+        s = 0.0
         for j in range(9):
-            acc += const[i, j] * buf[j]
-        u_s[i] = acc
-    for h in range(2):
+            s += params[o_K + 9 * i + j] * buf[j]
+        u_s[i] = s
+    o_u, o_xu, o_xm, o_um = at[_U], at[_XU], at[_XM], at[_U_MOT]
+    for h in range(0, 6, 3):
         for i in range(3):
-            state[2, 3 * h + i] = (
-                R[i, 0] * u_s[3 * h] + R[i, 1] * u_s[3 * h + 1] + R[i, 2] * u_s[3 * h + 2]
+            state[o_u + h + i] = (
+                R[3 * i] * u_s[h] + R[3 * i + 1] * u_s[h + 1] + R[3 * i + 2] * u_s[h + 2]
             )
+    # ---- low-pass, then split (eq. 2, 6, 7)
+    tau = params[at[_TAU]]
     k = 1.0 if tau <= 0.0 else -math.expm1(-(t - t_good) / tau)
+    state[at[_T_GOOD]] = t
     for i in range(6):
-        state[0, i] += k * (state[2, i] - state[0, i])
+        state[o_xu + i] += k * (state[o_u + i] - state[o_xu + i])
     for i in range(3):
-        out[row, 6 + i] = state[0, i]
-    if not static:
-        return code, nan, nan, k
-    alpha_raw = state[2, 2] / weight_N
-    a = state[0, 2] / weight_N
-    alpha = 0.0 if a < 0.0 else (1.0 if a > 1.0 else a)
-    for i in range(6):
-        out[row, i] = state[0, i]
-    out[row, 2] -= alpha * weight_N
-    return code, alpha_raw, alpha, k
-
-
-_KERNEL_FLAGS = ("", "outlier", "step", "nonfinite", "quat", "time")
-"""The flag of each :func:`_update_kernel` code."""
+        out[row, 6 + i] = state[o_xu + i]
+    o_go = at[_G_O]
+    weight = params[o_go + 2]
+    if not moved and state[at[_MOVING]] == 0.0:
+        # Nothing moves: beta = 0, and g_o being a pure +z force, eq. 7 is f_z / |g_o|.
+        a = state[o_xu + 2] / weight
+        alpha = 0.0 if a < 0.0 else (1.0 if a > 1.0 else a)
+        for i in range(6):
+            out[row, i] = state[o_xu + i]
+        out[row, 2] -= alpha * weight
+        return code, state[o_u + 2] / weight, alpha, 0.0
+    if moved:  # this sample's motion wrench [m a; R J_com R^T omega_dot]
+        o_J, jw = at[_J_COM], state[at[_JW] : at[_JW] + 6]
+        for j in range(3):
+            jw[j] = R[j] * acc[3] + R[3 + j] * acc[4] + R[6 + j] * acc[5]
+        for i in range(3):
+            jw[3 + i] = (
+                params[o_J + 3 * i] * jw[0]
+                + params[o_J + 3 * i + 1] * jw[1]
+                + params[o_J + 3 * i + 2] * jw[2]
+            )
+        m = params[at[_MASS]]
+        for i in range(3):
+            state[o_um + i] = m * acc[i]
+            state[o_um + 3 + i] = R[3 * i] * jw[3] + R[3 * i + 1] * jw[4] + R[3 * i + 2] * jw[5]
+        for i in range(6):
+            state[o_xm + i] += k * (state[o_um + i] - state[o_xm + i])
+        state[at[_MOVING]] = 1.0
+    else:
+        still = True
+        for i in range(6):
+            state[o_um + i] = 0.0
+            state[o_xm + i] -= k * state[o_xm + i]  # the motion wrench decays with the filter...
+            if abs(state[o_xm + i]) > _DECAYED:
+                still = False
+        if still:  # ...until it is gone
+            state[at[_MOVING]] = 0.0
+    # split_wrench(xu, xm, g_o)
+    f0, f1, f2 = state[o_xu], state[o_xu + 1], state[o_xu + 2]
+    t0, t1, t2 = state[o_xu + 3], state[o_xu + 4], state[o_xu + 5]
+    m0, m1, m2 = state[o_xm], state[o_xm + 1], state[o_xm + 2]
+    n0, n1, n2 = state[o_xm + 3], state[o_xm + 4], state[o_xm + 5]
+    g0, g1, g2 = params[o_go], params[o_go + 1], params[o_go + 2]
+    beta_f = _clamped_ratio(f0 * m0 + f1 * m1 + f2 * m2, m0 * m0 + m1 * m1 + m2 * m2)
+    beta_tau = _clamped_ratio(t0 * n0 + t1 * n1 + t2 * n2, n0 * n0 + n1 * n1 + n2 * n2)
+    r0, r1, r2 = f0 - beta_f * m0, f1 - beta_f * m1, f2 - beta_f * m2
+    alpha = _clamped_ratio(r0 * g0 + r1 * g1 + r2 * g2, g0 * g0 + g1 * g1 + g2 * g2)
+    out[row, 0] = f0 - beta_f * m0 - alpha * g0
+    out[row, 1] = f1 - beta_f * m1 - alpha * g1
+    out[row, 2] = f2 - beta_f * m2 - alpha * g2
+    out[row, 3] = t0 - beta_tau * n0
+    out[row, 4] = t1 - beta_tau * n1
+    out[row, 5] = t2 - beta_tau * n2
+    # Unclamped single-sample alpha (g_o has only a z force).
+    return code, (state[o_u + 2] - beta_f * state[o_um + 2]) / weight, alpha, beta_f
 
 
 def _warm_up() -> None:
-    g = np.array([0.0, 0.0, -9.81])
-    const, state, out = np.zeros((6, 12)), np.zeros((3, 6)), np.zeros((2, 9))
-    const[:3, 11] = 0.015, 0.01, 5.0
-    w = (0.0, 0.0, 9.81, 0.0, 0.0, 0.0)
-    _update_kernel(*w, 1.0, 0.0, 0.0, 0.0, 0.1, 0.0, True, True, True, g, const, state, out, 1)
+    """Compile or load the kernel (its one type), with an acceleration and without."""
+    state, params = np.zeros(LAYOUT.size("state")), np.zeros(LAYOUT.size("params"))
+    state[_OFFSET["t_good"]] = 0.0
+    params[_OFFSET["tau"]], params[_OFFSET["max_stale"]] = 0.015, 0.01
+    params[_OFFSET["g_o"] + 2], params[_OFFSET["mass"]] = 5.0, 0.5
+    w, q, out = np.zeros(6), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros((2, 9))
+    _update_kernel(0.1, w, q, np.zeros(6), state, params, _AT, out, 0)
+    _update_kernel(0.2, w, q, np.zeros(0), state, params, _AT, out, 1)
 
 
 jit.on_warm_up(_warm_up)
@@ -461,7 +600,18 @@ class LoadShareEstimator:
         self._K = np.hstack([K_g, K_w])  # (6, 9)
         self._buf9 = np.zeros(9)
         self._zero6 = _readonly(np.zeros(6))
-        self._g_minus_a = np.array(GRAVITY)  # the kernel's g - a (writable: one kernel type)
+        self._no_accel = np.zeros(0)  # the kernel's "no acceleration"
+        # The kernel's parameters (LAYOUT); each calibration writes the bias and the gate.
+        self._kernel_params = np.zeros(LAYOUT.size("params"))
+        pv = LAYOUT.views("params", self._kernel_params, _AT)
+        pv["K"][...] = self._K
+        pv["max_run"][...] = p.outlier_max_consecutive
+        pv["tau"][...] = p.time_constant_s
+        pv["max_stale"][...] = p.max_stale_s
+        pv["gravity"][...] = GRAVITY
+        pv["g_o"][...] = self._g_o
+        pv["mass"][...] = self._obj.mass_kg
+        pv["J_com"][...] = self._obj.inertia_com
         # The estimates' arrays are read-only views of rows of a block the kernel
         # writes, each row once (cheaper than a new array made read-only per tick).
         self._arena = np.empty((0, 9))
@@ -482,17 +632,53 @@ class LoadShareEstimator:
         self.bias_ft: np.ndarray | None = None
         self.noise_std_ft: np.ndarray | None = None
         self._gate: list[float] | None = None
-        self._const = np.zeros((6, 12))  # the kernel's [K | bias | gate | params]
-        self._have_w_last = False
-        self._state = np.zeros((3, 6))  # the rows below, one array for the kernel
-        self._xu = self._state[0]  # filtered u_i, the hand's wrench on the object, world frame
-        self._w_last = self._state[1]  # last accepted raw reading (for the outlier gate)
-        self._u = self._state[2]  # unfiltered u_i of the last accepted sample
-        self._xm = np.zeros(6)  # filtered u_mot, the object's motion wrench, world frame
-        self._moving = False  # an acceleration was given and its motion wrench has not decayed
-        self._run = 0  # consecutive outliers
+        # The filter's state (LAYOUT), one vector for the kernel and the reference.
+        self._state = np.zeros(LAYOUT.size("state"))
+        sv = LAYOUT.views("state", self._state, _AT)
+        self._xu = sv["xu"]  # filtered u_i, the hand's wrench on the object, world frame
+        self._w_last = sv["w_last"]  # last accepted raw reading (for the outlier gate)
+        self._u = sv["u"]  # unfiltered u_i of the last accepted sample
+        self._xm = sv["xm"]  # filtered u_mot, the object's motion wrench, world frame
         self._t_good = -math.inf
         self._last: LoadShareEstimate | None = None
+
+    # The state vector's scalars, as the reference reads and writes them.
+
+    @property
+    def _t_good(self) -> float:
+        """Stamp of the last accepted sample (or calibration reading), s; -inf before any."""
+        return float(self._state[_OFFSET["t_good"]])
+
+    @_t_good.setter
+    def _t_good(self, t: float) -> None:
+        self._state[_OFFSET["t_good"]] = t
+
+    @property
+    def _have_w_last(self) -> bool:
+        """Whether the outlier gate has a last accepted reading to compare with."""
+        return bool(self._state[_OFFSET["have_w_last"]])
+
+    @_have_w_last.setter
+    def _have_w_last(self, value: bool) -> None:
+        self._state[_OFFSET["have_w_last"]] = float(value)
+
+    @property
+    def _run(self) -> int:
+        """Consecutive outliers so far."""
+        return int(self._state[_OFFSET["run"]])
+
+    @_run.setter
+    def _run(self, n: int) -> None:
+        self._state[_OFFSET["run"]] = n
+
+    @property
+    def _moving(self) -> bool:
+        """An acceleration was given and its motion wrench has not decayed."""
+        return bool(self._state[_OFFSET["moving"]])
+
+    @_moving.setter
+    def _moving(self, value: bool) -> None:
+        self._state[_OFFSET["moving"]] = float(value)
 
     @property
     def calibrated(self) -> bool:
@@ -649,10 +835,10 @@ class LoadShareEstimator:
             if p.outlier_sigma > 0
             else None
         )
-        params_col = np.zeros(6)
-        params_col[:4] = (p.time_constant_s, p.max_stale_s, self._weight_N, self._gate is not None)
-        gate_col = np.zeros(6) if self._gate is None else self._gate
-        self._const = np.column_stack([self._K, bias, gate_col, params_col])
+        pv = LAYOUT.views("params", self._kernel_params, _AT)
+        pv["bias"][...] = bias
+        pv["gate"][...] = 0.0 if self._gate is None else self._gate
+        pv["gate_on"][...] = self._gate is not None
         self._calibrated = True
         self._calibrating = False
         # Start the filter at the calibrated state: alone with the object, or empty.
@@ -740,11 +926,12 @@ class LoadShareEstimator:
         w2_sum = w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4 + w5 * w5
         if not (math.isfinite(w2_sum) and math.isfinite(n2)):
             return self._reject(t, "nonfinite")
-        if acc is not None and not math.isfinite(float(acc @ acc)):
-            return self._reject(t, "nonfinite")
+        if acc is not None and not math.isfinite(sum(a * a for a in acc.tolist())):
+            return self._reject(t, "nonfinite")  # Python floats: an overflow is inf, no warning
         if abs(n2 - 1.0) > _QUAT_TOL:
             return self._reject(t, "quat")
-        if not (math.isfinite(t) and t > self._t_good):
+        t_good = self._t_good
+        if not (math.isfinite(t) and t > t_good):
             return self._reject(t, "time")
         if n2 != 1.0:
             q = q / math.sqrt(n2)
@@ -754,7 +941,7 @@ class LoadShareEstimator:
         flags = ""
         # ---- outlier gate: a jump against the last accepted raw reading
         gate = self._gate
-        if gate is not None and self._have_w_last and t - self._t_good <= self.params.max_stale_s:
+        if gate is not None and self._have_w_last and t - t_good <= self.params.max_stale_s:
             jump = (w - self._w_last).tolist()
             if any(abs(d) > g for d, g in zip(jump, gate, strict=True)):
                 self._run += 1
@@ -774,7 +961,7 @@ class LoadShareEstimator:
         u = ((self._K @ buf).reshape(2, 3) @ R.T).reshape(6)
         # ---- low-pass, then split (eq. 2, 6, 7)
         tau = self.params.time_constant_s
-        dt = t - self._t_good
+        dt = t - t_good
         k = 1.0 if tau <= 0.0 else -math.expm1(-dt / tau)
         xu, xm = self._xu, self._xm
         xu += k * (u - xu)
@@ -792,7 +979,7 @@ class LoadShareEstimator:
             if acc is None:
                 u_mot_raw = self._zero6
                 xm -= k * xm  # the motion wrench decays with the filter...
-                self._moving = bool(np.abs(xm).max() > 1e-9)  # ...until it is gone
+                self._moving = bool(np.abs(xm).max() > _DECAYED)  # ...until it is gone
             else:
                 u_mot_raw = motion_wrench(self._obj, acc, (0.0, 0.0, 0.0), R)
                 xm += k * (u_mot_raw - xm)
@@ -814,63 +1001,35 @@ class LoadShareEstimator:
     ) -> LoadShareEstimate:
         """:meth:`update` of a sample of the right shapes with the kernel (the reference's results).
 
-        The acceleration is checked first here, the reading and quaternion in
-        the kernel: both give the same flag, ahead of the later checks.
+        The kernel has one compiled type: arrays that are not C-contiguous and
+        writable (a read-only or strided caller's array) are copied first.
         """
-        g_minus_a = self._g_minus_a
-        if acc is not None:
-            if not math.isfinite(float(acc @ acc)):
-                return self._reject(t, "nonfinite")
-            np.subtract(GRAVITY, acc[:3], out=g_minus_a)
+        if not w.flags.carray:
+            w = np.array(w)
+        if not q.flags.carray:
+            q = np.array(q)
+        if acc is None:
+            acc = self._no_accel
+        elif not acc.flags.carray:
+            acc = np.array(acc)
         row = self._row
         if row == _ARENA_ROWS:  # a fresh block for the next estimates' arrays
             self._arena = np.empty((_ARENA_ROWS, 9))
             self._arena_ro = self._arena.view()
             self._arena_ro.flags.writeable = False
             row = 0
-        static = acc is None and not self._moving
-        w0, w1, w2, w3, w4, w5 = w.tolist()
-        qw, qx, qy, qz = q.tolist()
-        code, alpha_raw, alpha, k = _update_kernel(
-            w0, w1, w2, w3, w4, w5, qw, qx, qy, qz, t, self._t_good, self._have_w_last,
-            self._run + 1 < self.params.outlier_max_consecutive, static, g_minus_a,
-            self._const, self._state, self._arena, row,
-        )  # fmt: skip
-        if acc is not None:
-            g_minus_a[:] = GRAVITY  # back to the value the static path passes
+        code, alpha_raw, alpha, beta_f = _update_kernel(
+            t, w, q, acc, self._state, self._kernel_params, _AT, self._arena, row
+        )
         if code == 1:
-            self._run += 1
             self.n_outliers += 1
             return self._reject(t, "outlier")
         if code > 2:
             return self._reject(t, _KERNEL_FLAGS[code])
-        self._run = 0
-        self._have_w_last = True
-        self._t_good = t
         self._row = row + 1
         out = self._arena_ro  # read-only views of the row the kernel wrote
-        if static:
-            u_int = out[row, :6]
-            beta_f = 0.0
-        else:
-            xm = self._xm
-            if acc is None:
-                u_mot_raw = self._zero6
-                xm -= k * xm  # the motion wrench decays with the filter...
-                self._moving = bool(np.abs(xm).max() > 1e-9)  # ...until it is gone
-            else:
-                n2 = qw * qw + qx * qx + qy * qy + qz * qz
-                R = matrix_from_quat(q if n2 == 1.0 else q / math.sqrt(n2))
-                u_mot_raw = motion_wrench(self._obj, acc, (0.0, 0.0, 0.0), R)
-                xm += k * (u_mot_raw - xm)
-                self._moving = True
-            split = split_wrench(self._xu, xm, self._g_o)
-            alpha, beta_f = split.alpha, split.beta_f
-            u_int = split.u_int
-            u_int.flags.writeable = False
-            alpha_raw = (float(self._u[2]) - beta_f * float(u_mot_raw[2])) / self._weight_N
         est = LoadShareEstimate(
-            t, alpha, alpha_raw, out[row, 6:], u_int, beta_f, True, 0.0, _KERNEL_FLAGS[code]
+            t, alpha, alpha_raw, out[row, 6:], out[row, :6], beta_f, True, 0.0, _KERNEL_FLAGS[code]
         )
         self._last = est
         return est

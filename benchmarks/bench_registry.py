@@ -1,9 +1,10 @@
-"""Success over the object registry: every object, both directions, several seeds.
+"""Success over the object registry: every object, every pairing, several seeds.
 
     python benchmarks/bench_registry.py --seeds 6 --out runs/bench_registry.jsonl
 
-Runs ``r2h`` and ``h2r`` with a controller (default ``threshold``) for every
-registered object and seeds ``0..N-1`` on a local process pool, and prints a
+Runs every pairing (``r2h``, ``h2r``, ``r2r``, ``h2h``; ``--scenarios`` to
+choose) with a controller (default ``threshold``; unused by ``h2h``) for
+every registered object and seeds ``0..N-1`` on a local process pool, and prints a
 success table with the median passing time and internal force per object.
 One JSON line per finished trial: an interrupted run resumes where it stopped.
 """
@@ -21,6 +22,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from handoverkit.objects import OBJECTS
 from handoverkit.progress import SimProgress
+from handoverkit.scenario import SCENARIOS
 
 KEYS = ("success", "failure", "passing_time_s", "internal_force_mean_N", "real_time_factor")
 
@@ -55,6 +57,7 @@ def main() -> None:
     )
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--controller", default="threshold")
+    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     ap.add_argument("--objects", nargs="+", default=sorted(OBJECTS))
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", type=Path, default=Path("runs/bench_registry.jsonl"))
@@ -66,7 +69,7 @@ def main() -> None:
     done = {(r["scenario"], r["object"], r["seed"], r["controller"]) for r in rows}
     jobs = [
         (sc, obj, seed, args.controller)
-        for sc in ("r2h", "h2r")
+        for sc in args.scenarios
         for obj in args.objects
         for seed in range(args.seeds)
         if (sc, obj, seed, args.controller) not in done
@@ -81,7 +84,7 @@ def main() -> None:
                 bar.update(1)
         bar.close()
     print(f"{'scenario':8s} {'object':13s} {'success':>8s} {'passing_s':>10s} {'f_int_N':>8s}")
-    for sc in ("r2h", "h2r"):
+    for sc in args.scenarios:
         for obj in args.objects:
             sel = [
                 r

@@ -112,13 +112,19 @@ class _Constant:
         return self.cmd
 
 
-def _loop_us(wrapper) -> float:
-    """Wall time of a whole 3 s r2h trial's loop per tick, us."""
+def _loop_us(wrapper, runs: int = 3) -> float:
+    """Wall time of a whole 3 s r2h trial's loop per tick, us: the least of ``runs`` trials.
+
+    The least is the figure least disturbed by whatever else the machine runs.
+    """
     from handoverkit.runner import RunOptions, build_config, build_world
 
-    world = build_world(build_config(RunOptions(overrides={"timeout_s": 3.0})), wrapper)
-    res = world.run()
-    return res.wall_time_s / len(res.trial.series("/truth/object/pose")) * 1e6
+    best = float("inf")
+    for _ in range(runs):
+        world = build_world(build_config(RunOptions(overrides={"timeout_s": 3.0})), wrapper)
+        res = world.run()
+        best = min(best, res.wall_time_s / len(res.trial.series("/truth/object/pose")) * 1e6)
+    return best
 
 
 if __name__ == "__main__":

@@ -257,6 +257,9 @@ class HumanBody:
         self.root_body = root_body
         self.pad_geoms = tuple(hand.pad_geom_ids)
         self._poses = _PoseCache()
+        self._row: list[float] | None = None
+        self._row_obs: Observation | None = None
+        self._row_cmd: Command | None = None
 
     def make_sensors(self, config: SensorsConfig, rng: np.random.Generator) -> None:
         """Draw this body's senses (biases, noise streams) from ``rng``."""
@@ -318,8 +321,18 @@ class HumanBody:
         return []
 
     def values(self, obs: Observation, cmd: Command, step_us: float, out: list[float]) -> None:
-        """Append this tick's values in :meth:`columns` order."""
-        _common_values(obs, cmd, step_us, out)
+        """Append this tick's values in :meth:`columns` order.
+
+        They change only when the person decides (every few ticks): between
+        decisions the last row is reused, with this tick's ``step_us``.
+        """
+        cached = self._row
+        if cached is None or obs is not self._row_obs or cmd is not self._row_cmd:
+            cached = []
+            _common_values(obs, cmd, step_us, cached)
+            self._row, self._row_obs, self._row_cmd = cached, obs, cmd
+        cached[-1] = step_us  # step_us is the last common column
+        out += cached
 
 
 def body_root(model: mujoco.MjModel, name: str) -> int:

@@ -3,8 +3,9 @@
     python benchmarks/bench_realtime.py --seeds 5 --out runs/bench_realtime.jsonl
 
 Runs ``r2h``, ``h2r`` and ``r2r`` (the controller in both arms) with the
-threshold controller for each seed and prints the median real-time factor (simulated seconds per wall second of the
-world loop) and the controller's median and p99 ``step`` time. Results are
+threshold controller for each seed and prints the median real-time factor
+(simulated seconds per wall second of the world loop) and the controller's
+median and p99 ``step`` time. Results are
 appended one JSON line per trial, so an interrupted benchmark resumes where it
 stopped (trials already in the file are skipped). Timings depend on the
 machine: report them with the machine they came from.

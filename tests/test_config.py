@@ -85,7 +85,7 @@ def test_every_scene_parameter_reaches_the_built_scene(tmp_path):
     left = build_world(cfg).scene.bodies["left"]
     p, _ = left.arm.tcp_pose()
     assert p == pytest.approx((-0.2, 0.45, 0.95), abs=1e-3)
-    with pytest.raises(ConfigError, match="GripperParams.touch_force_N"):
+    with pytest.raises(ConfigError, match=r"GripperParams\.touch_force_N"):
         replace_from_dict(ScenarioConfig(), {"robot": {"gripper": {"touch_force_N": -1.0}}})
 
 
@@ -94,11 +94,20 @@ def test_literature_defaults_are_pinned():
     from handoverkit.control.gripper import GripperParams
     from handoverkit.controllers.threshold import ThresholdParams
     from handoverkit.human.behaviour import SimulatedHuman
+    from handoverkit.metrics import EPS_ALPHA
+    from handoverkit.recording import DEFAULT_TF_RATE_HZ
+    from handoverkit.scenario import DualArmConfig
     from handoverkit.sim.sensors import SENSOR_PRESETS
 
-    assert SENSOR_PRESETS["touch"].latency_s == 0.060  # Johansson & Westling 1984
-    assert SENSOR_PRESETS["ft"].rate_hz == 1000.0 and SENSOR_PRESETS["tracker"].rate_hz == 120.0
-    assert SENSOR_PRESETS["vision"].latency_s == 0.100
+    presets = {k: (v.rate_hz, v.latency_s) for k, v in SENSOR_PRESETS.items()}
+    assert presets["touch"] == (500.0, 0.060)  # Johansson & Westling 1984
+    assert presets["ft"] == (1000.0, 0.001)
+    assert presets["finger"] == (500.0, 0.002)
+    assert presets["tracker"] == (120.0, 0.010)
+    assert presets["vision"] == (60.0, 0.100)
+    assert EPS_ALPHA == 0.05 and DEFAULT_TF_RATE_HZ == 100.0
+    arms = DualArmConfig()
+    assert arms.right.base_pos[0] - arms.left.base_pos[0] == pytest.approx(0.5)  # seed 001
     assert SimulatedHuman.period_s == 0.005
     assert GripperParams().touch_force_N == 1.0
     t = ThresholdParams()

@@ -307,7 +307,7 @@ def test_moving_with_the_object_does_not_read_as_a_lost_load():
     a_z = -3.0
     v_z = 0.0
     alphas = []
-    for k in range(1, 200):
+    for _ in range(1, 200):
         t += 0.001
         v_z += a_z * 0.001
         obs = _obs(t, p, _ft(1.0) * (1.0 + a_z / 9.81))

@@ -9,8 +9,7 @@ import pytest
 
 from handoverkit.controllers import CONTROLLERS
 from handoverkit.errors import ConfigError
-from handoverkit.human.profiles import HUMAN_PROFILES
-from handoverkit.human.profiles import sample_human
+from handoverkit.human.profiles import HUMAN_PROFILES, sample_human
 from handoverkit.metrics import compute_metrics
 from handoverkit.objects import OBJECTS
 from handoverkit.party import Command, Observation, Role
@@ -140,9 +139,7 @@ def _short(scenario: str, **kw) -> ScenarioConfig:
 
 @pytest.mark.parametrize("name", sorted(OBJECTS))
 @pytest.mark.parametrize("scenario", sorted(SCENARIOS))
-def test_every_pairing_object_controller_and_profile_builds_and_steps_without_nan(
-    name, scenario
-):
+def test_every_pairing_object_controller_and_profile_builds_and_steps_without_nan(name, scenario):
     """The registries tested whole: every valid scenario x object x controller x profile."""
     pairing = PAIRINGS[scenario]
     controllers = sorted(CONTROLLERS) if pairing.robots else ["threshold"]

@@ -193,7 +193,6 @@ class HandParams:
         )
 
 
-
 HANDS: dict[str, Callable[[], HandParams]] = {
     "franka": HandParams.franka,
     "wsg50": HandParams.wsg50,

@@ -151,5 +151,3 @@ class HumanHandParams:
     def stiffness(self) -> np.ndarray:
         """Diagonal arm stiffness ``(6,)``: N/m then N m/rad."""
         return np.array([self.stiffness_N_per_m] * 3 + [self.rot_stiffness_Nm_per_rad] * 3)
-
-

@@ -32,7 +32,6 @@ _AXIS_QUAT = {
 }
 
 
-
 @dataclass(frozen=True)
 class ObjectHandles:
     """Names of what :func:`add_object` created (resolve ids after compiling).

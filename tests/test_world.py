@@ -54,6 +54,9 @@ def test_r2h_threshold_hands_over_the_bottle(r2h):
     assert trial.values("/truth/object/pose")[-1, 2] > 0.5
     # The robot's own estimate saw the load go: alpha_hat ended near zero.
     assert trial.values("/giver/signal/alpha_hat")[-1, 0] < 0.2
+    # The passing phase lies between the receiver's grasp and the giver's release.
+    assert m["receiver_grasp_time_s"] <= m["passing_start_s"] < m["passing_end_s"]
+    assert m["passing_end_s"] <= m["giver_release_time_s"]
 
 
 @pytest.mark.slow
@@ -65,6 +68,8 @@ def test_h2r_threshold_receives_the_bottle(h2r):
     assert trial.values("/truth/giver/contact")[-1, 0] == 0.0
     # The robot carries the weight: its sensed load share rose to ~1.
     assert trial.values("/receiver/signal/alpha_hat")[-1, 0] > 0.8
+    assert m["receiver_grasp_time_s"] <= m["passing_start_s"] < m["passing_end_s"]
+    assert m["passing_end_s"] <= m["giver_release_time_s"]
 
 
 @pytest.mark.slow

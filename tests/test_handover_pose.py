@@ -249,7 +249,7 @@ def test_closest_point_is_refined_between_samples() -> None:
 )
 def test_bad_params_raise_config_error(field: str, value: object) -> None:
     with pytest.raises(ConfigError, match=field):
-        HandoverPoseParams(**{field: value})
+        HandoverPoseParams(**{field: value})  # type: ignore[arg-type]
 
 
 def test_default_params() -> None:
@@ -260,22 +260,69 @@ def test_default_params() -> None:
 # --------------------------------------------------------------------------- compiled kernels
 
 
-def _kernel_path(t: np.ndarray, x: np.ndarray, p: HandoverPoseParams, gain=None, rate=np.nan):
-    times = rollout_linear_ds(
-        LinearDSFit(-np.eye(3), np.zeros(3), np.zeros(3)), p.horizon_s, p.rollout_dt_s
-    )[0]
-    gain = np.empty(times.size) if gain is None else gain
-    path = np.empty((times.size, 3))
-    args = (p.sg_samples, p.sg_order, p.ridge_m, p.min_rate_hz, p.speed_deadband_mps)
-    ref, point = np.array([0.3, 0.1, 0.9]), np.empty(3)
-    rate, t_closest = hp._fit_rollout_kernel(t, x, *args, times, gain, rate, path, *ref, point)
-    p_ref, _ = closest_point_on_path(times, path, ref)
+REFERENCE = np.array([0.3, 0.1, 0.9])  # the robot's hand in the kernel tests
+
+
+def _views(p: HandoverPoseParams, vectors):
+    """The fields of the kernels' ``(state, params, at)`` by name."""
+    state, params, at = vectors
+    k = int(params[at[hp.LAYOUT.index("n_ahead")]])
+    return {
+        **hp.LAYOUT.views("state", state, at, k=k),
+        **hp.LAYOUT.views("params", params, at, k=k),
+    }
+
+
+def _kernel_path(t: np.ndarray, x: np.ndarray, p: HandoverPoseParams, vectors=None):
+    """Run the fit kernel on a window; check its closest point against the reference's.
+
+    Returns the rollout times, the path (a copy), the fitted rate and the vectors.
+    """
+    vectors = hp._kernel_vectors(p) if vectors is None else vectors
+    f = _views(p, vectors)
+    f["p_reference"][...] = REFERENCE
+    point = np.empty(3)
+    t_closest = hp._fit_rollout_kernel(t, x, *vectors, point)
+    times, path = f["t_ahead"], f["path"].copy()
+    p_ref, _ = closest_point_on_path(times, path, REFERENCE)
     np.testing.assert_allclose(point, p_ref, rtol=1e-12, atol=1e-15)
     # On a flattened-out path (a stopped hand) the time is ill-conditioned: the path
     # passes the same point then (see test_compiled_predictor_equals_the_numpy_reference).
     at = [np.interp(t_closest, times, path[:, i]) for i in range(3)]
     np.testing.assert_allclose(at, p_ref, rtol=0.0, atol=1e-9)
-    return times, path, gain, rate
+    return times.copy(), path, float(f["gain_rate"]), vectors
+
+
+def _random_window(rng: np.random.Generator, p: HandoverPoseParams, kind: int):
+    """Jittered stamps (``sg_samples`` to 36 of them) and positions of one of four motions."""
+    n = int(rng.integers(p.sg_samples, max(p.sg_samples, 36) + 1))
+    t = rng.uniform(0.0, 5.0) + np.cumsum(rng.uniform(0.6, 1.4, n)) / RATE_HZ
+    if kind == 0:  # an exponential approach: an unclipped rate
+        tau = rng.uniform(0.1, 0.5)
+        x = TARGET + rng.normal(0.0, 0.4, 3) * np.exp(-(t - t[0]) / tau)[:, None]
+    elif kind == 1:  # a stopped hand: the speed is inside the dead-band
+        x = np.broadcast_to(TARGET, (n, 3)).copy()
+    elif kind == 2:  # constant velocity: the rate sits on its bound
+        x = TARGET + np.outer(t - t[0], rng.normal(0.0, 0.5, 3))
+    else:  # noise only
+        x = TARGET + rng.normal(0.0, 0.01, (n, 3))
+    return t, x + rng.normal(0.0, NOISE_M, (n, 3))
+
+
+def test_kernel_vectors_hold_the_parameters_and_the_reference_rollout_times() -> None:
+    p = HandoverPoseParams(sg_window_s=0.1, horizon_s=1.5, rollout_dt_s=0.02, ridge_m=0.01)
+    vectors = hp._kernel_vectors(p)
+    f = _views(p, vectors)
+    assert [float(f[k]) for k in ("sg_samples", "sg_order", "n_ahead")] == [13, 2, 76]
+    assert [float(f[k]) for k in ("ridge_m", "min_rate_hz", "deadband_mps")] == [
+        p.ridge_m, p.min_rate_hz, p.speed_deadband_mps,
+    ]  # fmt: skip
+    times, _ = rollout_linear_ds(LinearDSFit(-np.eye(3), np.zeros(3), np.zeros(3)), 1.5, 0.02)
+    np.testing.assert_array_equal(f["t_ahead"], times)
+    assert np.isnan(f["gain_rate"])
+    state, params, _ = vectors
+    assert state.size == hp.LAYOUT.size("state", k=76) == 3 + 1 + 76 + 3 * 76
+    assert params.size == hp.LAYOUT.size("params", k=76) == 6 + 76
 
 
 @needs_numba
@@ -287,44 +334,69 @@ def test_fit_and_rollout_kernel_equals_the_numpy_reference(order: int) -> None:
     p = HandoverPoseParams(sg_order=order)
     n_rate = {True: 0, False: 0}
     for trial in range(40):
-        n = int(rng.integers(p.sg_samples, 37))
-        t = np.cumsum(rng.uniform(0.6, 1.4, n)) / RATE_HZ
-        kind = trial % 4
-        if kind == 0:  # an exponential approach: an unclipped rate
-            x = TARGET + rng.normal(0.0, 0.4, 3) * np.exp(-t / rng.uniform(0.1, 0.5))[:, None]
-        elif kind == 1:  # a stopped hand: the speed is inside the dead-band
-            x = np.broadcast_to(TARGET, (n, 3)).copy()
-        elif kind == 2:  # constant velocity: the rate sits on its bound
-            x = TARGET + np.outer(t, rng.normal(0.0, 0.5, 3))
-        else:  # noise only
-            x = TARGET + rng.normal(0.0, 0.01, (n, 3))
-        x = x + rng.normal(0.0, NOISE_M, (n, 3))
+        t, x = _random_window(rng, p, trial % 4)
         times, ref = rollout_linear_ds(fit_linear_ds(t, x, p), p.horizon_s, p.rollout_dt_s)
-        k_times, path, gain, rate = _kernel_path(t, x, p)
+        k_times, path, rate, vectors = _kernel_path(t, x, p)
         np.testing.assert_array_equal(k_times, times)
         np.testing.assert_allclose(path, ref, rtol=1e-10, atol=1e-12)
         n_rate[rate == -p.min_rate_hz] += 1
         # The cached gains of the same rate give the same path.
-        _, again, _, _ = _kernel_path(t, x, p, gain=gain, rate=rate)
+        _, again, _, _ = _kernel_path(t, x, p, vectors)
         np.testing.assert_array_equal(again, path)
     assert n_rate[True] > 5 and n_rate[False] > 5
 
 
 @needs_numba
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_fit_and_rollout_kernel_equals_the_reference_for_random_parameters(seed: int) -> None:
+    """Every packed parameter matters: random ridge, rate bound, dead-band, window,
+    degree and rollout grid give the reference's path; one state vector fed window
+    after window (gains reused or recomputed) gives what fresh vectors give, bit for bit."""
+    rng = np.random.default_rng(100 + seed)
+    for _ in range(6):
+        p = HandoverPoseParams(
+            sg_window_s=float(rng.uniform(0.04, 0.18)),
+            sg_order=int(rng.integers(1, 4)),
+            horizon_s=float(rng.uniform(0.5, 4.0)),
+            rollout_dt_s=float(rng.uniform(0.005, 0.05)),
+            ridge_m=float(rng.uniform(1e-3, 0.05)),
+            min_rate_hz=float(rng.uniform(0.2, 5.0)),
+            speed_deadband_mps=float(rng.uniform(0.0, 0.1)),
+        )
+        shared = hp._kernel_vectors(p)
+        for _ in range(12):
+            t, x = _random_window(rng, p, int(rng.integers(0, 4)))
+            fit = fit_linear_ds(t, x, p)
+            times, ref = rollout_linear_ds(fit, p.horizon_s, p.rollout_dt_s)
+            k_times, path, rate, _ = _kernel_path(t, x, p)
+            np.testing.assert_array_equal(k_times, times)
+            np.testing.assert_allclose(path, ref, rtol=1e-10, atol=1e-12)
+            assert rate == pytest.approx(fit.A[0, 0], rel=1e-10)
+            _, again, rate_again, _ = _kernel_path(t, x, p, shared)
+            np.testing.assert_array_equal(again, path)
+            assert rate_again == rate
+
+
+@needs_numba
 def test_closest_point_kernel_equals_the_numpy_reference() -> None:
     rng = np.random.default_rng(5)
-    times = np.linspace(0.0, 3.0, 301)
-    out = np.empty(3)
+    p = HandoverPoseParams()
+    vectors = hp._kernel_vectors(p)
+    f = _views(p, vectors)
+    times, point = f["t_ahead"], np.empty(3)
     for trial in range(60):
         if trial % 3 == 0:  # a stopped hand: every point the same (zero-length segments)
-            path = np.broadcast_to(rng.normal(0.0, 1.0, 3), (301, 3)).copy()
+            path = np.broadcast_to(rng.normal(0.0, 1.0, 3), (times.size, 3)).copy()
         else:
-            path = np.cumsum(rng.normal(0.0, 0.01, (301, 3)), axis=0)
+            path = np.cumsum(rng.normal(0.0, 0.01, (times.size, 3)), axis=0)
+        f["path"][...] = path
         for ref in (rng.normal(0.0, 0.5, 3), path[0] - 0.1, path[-1] + 0.1, path[150]):
+            f["p_reference"][...] = ref
             p_ref, t_ref = closest_point_on_path(times, path, ref)
-            t_k = hp._closest_kernel(times, path, *ref.tolist(), out)
-            np.testing.assert_allclose(out, p_ref, rtol=1e-12, atol=1e-15)
+            t_k = hp._closest_kernel(*vectors, point)
+            np.testing.assert_allclose(point, p_ref, rtol=1e-12, atol=1e-15)
             assert t_k == pytest.approx(t_ref, rel=1e-12, abs=1e-15)
+            np.testing.assert_array_equal(f["path"], path)  # the search only reads the path
 
 
 @needs_numba
@@ -354,6 +426,7 @@ def test_compiled_predictor_equals_the_numpy_reference(seed: int) -> None:
             # 1e-8 m apart are equally close and the time of the closest one is
             # ill-conditioned: check that the reference passes the point then.
             path_t, path = preds[1]._path_t, preds[1]._path
+            assert path_t is not None and path is not None
             at = [np.interp(a.t_ahead_s, path_t, path[:, i]) for i in range(3)]
             np.testing.assert_allclose(at, b.p_world, rtol=0.0, atol=1e-9)
             n_same_t += a.t_ahead_s == pytest.approx(b.t_ahead_s, rel=1e-10, abs=1e-12)

@@ -52,7 +52,10 @@ predictor runs the fit, the rollout and the closest-point search as numba
 kernels (about 15 us per tracker sample instead of about 180 us);
 :func:`fit_linear_ds`, :func:`rollout_linear_ds` and
 :func:`closest_point_on_path` are the numpy reference they are tested
-against, and what ``compiled=False`` (or ``isotropic=False``) runs.
+against, and what ``compiled=False`` (or ``isotropic=False``) runs. The
+kernels take the window's two arrays as they are, everything else they read
+packed in a state and a parameter vector described by :data:`LAYOUT`, and an
+output array for the closest point.
 """
 
 from __future__ import annotations
@@ -272,24 +275,70 @@ def closest_point_on_path(
     return best_p.copy(), best_t
 
 
+# --------------------------------------------------------------------------- the compiled kernels
+
+LAYOUT = jit.Layout(
+    # Set at construction from HandoverPoseParams (integers stored as floats).
+    params=(
+        ("sg_samples", ()),  # Savitzky-Golay window, samples
+        ("sg_order", ()),  # Savitzky-Golay degree, >= 1
+        ("ridge_m", ()),  # m, ridge length: lambda = n ridge_m**2 on a
+        ("min_rate_hz", ()),  # 1/s, slowest contraction rate: a <= -min_rate_hz
+        ("deadband_mps", ()),  # m/s, soft threshold on |b|
+        ("n_ahead", ()),  # K + 1, the number of rolled-out points
+        ("t_ahead", ("k",)),  # s, their times from the newest sample: 0, dt, ..., K dt
+    ),
+    # The input of each call, then what is kept between calls.
+    state=(
+        ("p_reference", (3,)),  # m, the point the handover should be close to (the robot's hand)
+        ("gain_rate", ()),  # 1/s, the rate ``gain`` holds (NaN: none yet)
+        ("gain", ("k",)),  # s, (exp(a t) - 1) / a at t_ahead for a = gain_rate
+        ("path", ("k", 3)),  # m, the rolled-out points of the last fit
+    ),
+)  # fmt: skip
+"""The one layout of the kernels' packed ``state`` and ``params`` (size symbol ``k = K + 1``)."""
+
+# Positions in ``at`` of every field (compile-time constants in the kernels).
+_SG_SAMPLES, _SG_ORDER, _RIDGE, _MIN_RATE, _DEADBAND, _N_AHEAD, _T_AHEAD = map(
+    LAYOUT.index,
+    ("sg_samples", "sg_order", "ridge_m", "min_rate_hz", "deadband_mps", "n_ahead", "t_ahead"),
+)
+_P_REFERENCE, _GAIN_RATE, _GAIN, _PATH = map(
+    LAYOUT.index, ("p_reference", "gain_rate", "gain", "path")
+)
+
+
+def _kernel_vectors(params: HandoverPoseParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The kernels' ``(state, params, at)`` (:data:`LAYOUT`) for ``params``, before any fit.
+
+    The rollout times are those :func:`rollout_linear_ds` makes; the gains
+    hold no rate yet (``gain_rate`` NaN).
+    """
+    k = max(1, round(params.horizon_s / params.rollout_dt_s))
+    at = LAYOUT.offsets(k=k + 1)
+    vec = np.zeros(LAYOUT.size("params", k=k + 1))
+    pv = LAYOUT.views("params", vec, at, k=k + 1)
+    pv["sg_samples"][...] = params.sg_samples
+    pv["sg_order"][...] = params.sg_order
+    pv["ridge_m"][...] = params.ridge_m
+    pv["min_rate_hz"][...] = params.min_rate_hz
+    pv["deadband_mps"][...] = params.speed_deadband_mps
+    pv["n_ahead"][...] = k + 1
+    pv["t_ahead"][...] = np.linspace(0.0, k * params.rollout_dt_s, k + 1)
+    state = np.zeros(LAYOUT.size("state", k=k + 1))
+    state[at[_GAIN_RATE]] = math.nan
+    return state, vec, at
+
+
 @jit.njit
 def _fit_rollout_kernel(
     t_s: np.ndarray,
     p_world: np.ndarray,
-    n_window: int,
-    order: int,
-    ridge_m: float,
-    min_rate_hz: float,
-    deadband_mps: float,
-    t_path_s: np.ndarray,
-    gain: np.ndarray,
-    gain_rate: float,
-    path_out: np.ndarray,
-    rx: float,
-    ry: float,
-    rz: float,
+    state: np.ndarray,
+    params: np.ndarray,
+    at: np.ndarray,
     p_out: np.ndarray,
-) -> tuple[float, float]:
+) -> float:
     """Isotropic :func:`fit_linear_ds`, :func:`rollout_linear_ds` and :func:`closest_point_on_path`.
 
     The same algebra as the references: per-sample Savitzky-Golay normal
@@ -298,24 +347,34 @@ def _fit_rollout_kernel(
     pivoting, or by Cramer's rule for the default degree 2), the ridge fit of
     ``a``, the dead-band on ``b``, the closed-form rollout, which for
     ``A = a I`` is ``x(t) = x_0 + b (exp(a t) - 1) / a``, and the search for
-    the point closest to the reference.
+    the point closest to the reference (:func:`_closest_kernel`).
 
     Args:
-        t_s: stamps ``(n,)``; p_world: positions ``(n, 3)``.
-        n_window, order: Savitzky-Golay window (samples) and degree (>= 1).
-        ridge_m, min_rate_hz, deadband_mps: as in :class:`HandoverPoseParams`.
-        t_path_s: rollout times ``(K + 1,)``, s.
-        gain: ``(exp(a t) - 1) / a`` at ``t_path_s`` for ``a = gain_rate``
-            ``(K + 1,)``; recomputed in place when the fitted rate differs.
-        gain_rate: the rate ``gain`` holds, 1/s (NaN: none yet).
-        path_out: written with the rolled-out points ``(K + 1, 3)``.
-        rx, ry, rz: the reference point, m; p_out: written with the point of
-            the path closest to it ``(3,)``.
+        t_s: stamps of the window ``(n,)``, s, strictly increasing,
+            ``n >= sg_samples``.
+        p_world: positions of the window ``(n, 3)``, m.
+        state: :data:`LAYOUT`'s ``state``: reads ``p_reference``; writes
+            ``path`` ``(K + 1, 3)`` and ``gain_rate``, then the fitted
+            contraction rate ``a`` (1/s, ``<= -min_rate_hz``); ``gain`` is
+            recomputed only when ``a`` is not the rate it held.
+        params: :data:`LAYOUT`'s ``params`` (the predictor's parameters and
+            the rollout times ``t_ahead`` ``(K + 1,)``, s).
+        at: where each field of ``state`` and ``params`` starts.
+        p_out: written with the point of ``path`` closest to ``p_reference``
+            ``(3,)``, m.
 
     Returns:
-        ``(rate, t_closest)``: the contraction rate ``a`` (1/s, ``<= -min_rate_hz``),
-        which ``gain`` now holds, and the time of the closest point, s.
+        The time of the closest point, s from the newest sample.
     """
+    n_window = int(params[at[_SG_SAMPLES]])
+    order = int(params[at[_SG_ORDER]])
+    ridge_m = params[at[_RIDGE]]
+    min_rate_hz = params[at[_MIN_RATE]]
+    deadband_mps = params[at[_DEADBAND]]
+    k_ahead = int(params[at[_N_AHEAD]])
+    t_ahead = params[at[_T_AHEAD] : at[_T_AHEAD] + k_ahead]
+    gain = state[at[_GAIN] : at[_GAIN] + k_ahead]
+    path = state[at[_PATH] : at[_PATH] + 3 * k_ahead].reshape((k_ahead, 3))
     n = t_s.shape[0]
     q = order + 1
     h = (t_s[n - 1] - t_s[0]) / max(n - 1, 1)
@@ -430,27 +489,39 @@ def _fit_rollout_kernel(
     if speed > 0.0:
         shrink = max(0.0, speed - deadband_mps) / speed
         b0, b1, b2 = b0 * shrink, b1 * shrink, b2 * shrink
-    if rate != gain_rate:  # most fits sit on the rate bound: the gains are reused
-        for j in range(t_path_s.shape[0]):
-            gain[j] = math.expm1(t_path_s[j] * rate) / rate
-    for j in range(t_path_s.shape[0]):
+    if rate != state[at[_GAIN_RATE]]:  # most fits sit on the rate bound: the gains are reused
+        for j in range(k_ahead):
+            gain[j] = math.expm1(t_ahead[j] * rate) / rate
+        state[at[_GAIN_RATE]] = rate
+    for j in range(k_ahead):
         g = gain[j]
-        path_out[j, 0] = e0 + g * b0
-        path_out[j, 1] = e1 + g * b1
-        path_out[j, 2] = e2 + g * b2
-    return rate, _closest_kernel(t_path_s, path_out, rx, ry, rz, p_out)
+        path[j, 0] = e0 + g * b0
+        path[j, 1] = e1 + g * b1
+        path[j, 2] = e2 + g * b2
+    return _closest_kernel(state, params, at, p_out)
 
 
 @jit.njit
 def _closest_kernel(
-    t_s: np.ndarray, path: np.ndarray, rx: float, ry: float, rz: float, p_out: np.ndarray
+    state: np.ndarray, params: np.ndarray, at: np.ndarray, p_out: np.ndarray
 ) -> float:
-    """:func:`closest_point_on_path` to ``(rx, ry, rz)``; writes the point into ``p_out`` ``(3,)``.
+    """:func:`closest_point_on_path` of ``path`` (times ``t_ahead``) to ``p_reference``.
+
+    Args:
+        state: :data:`LAYOUT`'s ``state``: reads ``p_reference`` and ``path``
+            ``(K + 1, 3)``.
+        params: :data:`LAYOUT`'s ``params``: reads ``t_ahead`` ``(K + 1,)``.
+        at: where each field of ``state`` and ``params`` starts.
+        p_out: written with the closest point ``(3,)``, m.
 
     Returns:
         The point's (interpolated) time, s.
     """
-    n = path.shape[0]
+    n = int(params[at[_N_AHEAD]])
+    t_s = params[at[_T_AHEAD] : at[_T_AHEAD] + n]
+    path = state[at[_PATH] : at[_PATH] + 3 * n].reshape((n, 3))
+    o_ref = at[_P_REFERENCE]
+    rx, ry, rz = state[o_ref], state[o_ref + 1], state[o_ref + 2]
     j = 0
     best_d2 = np.inf
     for i in range(n):
@@ -490,15 +561,13 @@ def _closest_kernel(
 
 
 def _warm_up() -> None:
+    """Compile or load both kernels (their one type each) on a short window."""
     t = np.arange(12) / 120.0
     p = np.column_stack([t, 0.5 * t, np.ones(12)])
-    t_path = np.linspace(0.0, 0.1, 11)
-    path = np.empty((11, 3))
+    state, params, at = _kernel_vectors(HandoverPoseParams(horizon_s=0.1))
     out = np.empty(3)
-    _closest_kernel(t_path, path, 0.0, 0.0, 0.0, out)
-    _fit_rollout_kernel(
-        t, p, 9, 2, 0.005, 1.0, 0.02, t_path, np.empty(11), math.nan, path, 0.0, 0.0, 0.0, out
-    )
+    _fit_rollout_kernel(t, p, state, params, at, out)
+    _closest_kernel(state, params, at, out)
 
 
 jit.on_warm_up(_warm_up)
@@ -554,18 +623,14 @@ class HandoverPosePredictor:
         # slide moves an offset and the rows move only when the end is reached.
         self._t = np.empty(2 * self._cap)
         self._p = np.empty((2 * self._cap, 3))
-        # Rollout times are the same for every fit (as rollout_linear_ds makes them).
-        k = max(1, round(p.horizon_s / p.rollout_dt_s))
-        self._t_ahead = np.linspace(0.0, k * p.rollout_dt_s, k + 1)  # (writable: one kernel type)
-        self._gain = np.empty(k + 1)  # the kernel's (exp(a t) - 1) / a for a = _gain_rate
-        self._gain_rate = math.nan
-        self._kernel_params = (
-            p.sg_samples,
-            p.sg_order,
-            float(p.ridge_m),
-            float(p.min_rate_hz),
-            float(p.speed_deadband_mps),
-        )
+        # The kernels' vectors (LAYOUT): the parameters and the rollout times, the
+        # same for every fit; the reference, the cached gains and the path.
+        self._kernel_state, self._kernel_params, self._at = _kernel_vectors(p)
+        k = int(self._kernel_params[self._at[_N_AHEAD]])
+        sv = LAYOUT.views("state", self._kernel_state, self._at, k=k)
+        self._p_reference = sv["p_reference"]
+        self._t_ahead = LAYOUT.views("params", self._kernel_params, self._at, k=k)["t_ahead"]
+        self._kernel_path = sv["path"]
         self.n_rejected = 0
         self.last_flag = ""
         self.reset()
@@ -643,7 +708,7 @@ class HandoverPosePredictor:
         self._dirty = True
         return True
 
-    def _refit(self, ref: np.ndarray, r: tuple[float, float, float]) -> tuple[np.ndarray, float]:
+    def _refit(self, ref: np.ndarray) -> tuple[np.ndarray, float]:
         """Fit and roll out the window; returns the point closest to ``ref`` and its time."""
         p = self.params
         i0, n = self._i0, self._n
@@ -651,14 +716,12 @@ class HandoverPosePredictor:
         self._dirty = False
         self._cached = None
         if self.compiled:
-            path = np.empty((self._t_ahead.shape[0], 3))
+            self._p_reference[...] = ref
             point = np.empty(3)
-            m, order, ridge, rate_min, deadband = self._kernel_params
-            self._gain_rate, t_ahead = _fit_rollout_kernel(
-                t, x, m, order, ridge, rate_min, deadband,
-                self._t_ahead, self._gain, self._gain_rate, path, r[0], r[1], r[2], point,
-            )  # fmt: skip
-            self._path_t, self._path = self._t_ahead, path
+            t_ahead = _fit_rollout_kernel(
+                t, x, self._kernel_state, self._kernel_params, self._at, point
+            )
+            self._path_t, self._path = self._t_ahead, self._kernel_path
             return point, t_ahead
         fit = fit_linear_ds(t, x, p)
         self._path_t, self._path = rollout_linear_ds(fit, p.horizon_s, p.rollout_dt_s)
@@ -696,7 +759,7 @@ class HandoverPosePredictor:
             point.flags.writeable = False
             return HandoverPrediction(point, 0.0, False, False, n)
         if self._dirty:  # a new sample: fit, roll out and search at once
-            point, t_ahead = self._refit(ref, (r0, r1, r2))
+            point, t_ahead = self._refit(ref)
         else:
             cached = self._cached
             if cached is not None and self._cached_ref is not None:
@@ -706,8 +769,9 @@ class HandoverPosePredictor:
                     return cached
             assert self._path is not None and self._path_t is not None
             if self.compiled:
+                self._p_reference[...] = ref
                 point = np.empty(3)
-                t_ahead = _closest_kernel(self._path_t, self._path, r0, r1, r2, point)
+                t_ahead = _closest_kernel(self._kernel_state, self._kernel_params, self._at, point)
             else:
                 point, t_ahead = closest_point_on_path(self._path_t, self._path, ref)
         point.flags.writeable = False

@@ -7,8 +7,15 @@ impedance controller never sees a discontinuous reference. It is the
 position-interface counterpart of the minimum-jerk profile: for a goal that
 stands still it produces a smooth bell-shaped speed profile.
 
+One step of length ``dt`` toward the goal ``g``, with ``omega = omega_n``::
+
+    a = omega^2 (g - p) - 2 omega v,   scaled down to |a| <= max_accel
+    v <- v + a dt,                     scaled down to |v| <= max_speed
+    p <- p + v dt                      (semi-implicit Euler)
+
 Speed (:mod:`handoverkit.jit`): the step runs as a numba kernel (about 1 us
-instead of about 8 us); the numpy step is the reference (``compiled=False``).
+instead of about 8 us) on the shaper's state and parameters packed as
+:data:`LAYOUT` says; the numpy step is the reference (``compiled=False``).
 """
 
 from __future__ import annotations
@@ -20,43 +27,88 @@ import numpy as np
 from handoverkit import jit
 from handoverkit.errors import ConfigError
 
+LAYOUT = jit.Layout(
+    # The filter's state, one vector for the kernel and the reference.
+    state=(
+        ("p", (3,)),  # m, the shaped target
+        ("v", (3,)),  # m/s, its velocity
+        ("goal", (3,)),  # m, the goal of the step being taken (written by each step)
+    ),
+    params=(
+        ("omega_n", ()),  # rad/s, natural frequency of the filter
+        ("max_speed", ()),  # m/s, speed limit
+        ("max_accel", ()),  # m/s^2, acceleration limit
+    ),
+)  # fmt: skip
+"""The one layout of :func:`_step_kernel`'s packed ``state`` and ``params``."""
+
+_AT = LAYOUT.offsets()
+"""Where each field starts (no size symbols: one table for every shaper)."""
+
+# Positions in ``_AT`` of every field (compile-time constants in the kernel).
+_P, _V, _GOAL, _OMEGA_N, _MAX_SPEED, _MAX_ACCEL = map(
+    LAYOUT.index, ("p", "v", "goal", "omega_n", "max_speed", "max_accel")
+)
+
 
 @jit.njit
-def _step_kernel(
-    p: np.ndarray,
-    v: np.ndarray,
-    g0: float,
-    g1: float,
-    g2: float,
-    omega_n: float,
-    max_speed: float,
-    max_accel: float,
-    dt_s: float,
-) -> None:
-    """:meth:`TargetShaper.step` on ``p`` and ``v`` ``(3,)`` in place, toward ``(g0, g1, g2)``."""
+def _step_kernel(state: np.ndarray, params: np.ndarray, at: np.ndarray, dt_s: float) -> None:
+    """:meth:`TargetShaper.step` in place: one step of the module docstring's filter.
+
+    Args:
+        state: :data:`LAYOUT`'s ``state``: ``p`` ``(3,)``, m, and ``v`` ``(3,)``,
+            m/s, are advanced toward ``goal`` ``(3,)``, m.
+        params: :data:`LAYOUT`'s ``params``: ``omega_n`` (rad/s), ``max_speed``
+            (m/s), ``max_accel`` (m/s^2).
+        at: where each field of ``state`` and ``params`` starts (:data:`_AT`).
+        dt_s: step length, s.
+    """
+    op, ov, og = at[_P], at[_V], at[_GOAL]
+    omega_n = params[at[_OMEGA_N]]
+    max_speed = params[at[_MAX_SPEED]]
+    max_accel = params[at[_MAX_ACCEL]]
     kp = omega_n * omega_n
     kd = 2.0 * omega_n
-    a0 = kp * (g0 - p[0]) - kd * v[0]
-    a1 = kp * (g1 - p[1]) - kd * v[1]
-    a2 = kp * (g2 - p[2]) - kd * v[2]
+    a0 = kp * (state[og] - state[op]) - kd * state[ov]
+    a1 = kp * (state[og + 1] - state[op + 1]) - kd * state[ov + 1]
+    a2 = kp * (state[og + 2] - state[op + 2]) - kd * state[ov + 2]
     na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     if na > max_accel:
         s = max_accel / na
         a0, a1, a2 = a0 * s, a1 * s, a2 * s
-    v0 = v[0] + a0 * dt_s
-    v1 = v[1] + a1 * dt_s
-    v2 = v[2] + a2 * dt_s
+    v0 = state[ov] + a0 * dt_s
+    v1 = state[ov + 1] + a1 * dt_s
+    v2 = state[ov + 2] + a2 * dt_s
     nv = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
     if nv > max_speed:
         s = max_speed / nv
         v0, v1, v2 = v0 * s, v1 * s, v2 * s
-    v[0], v[1], v[2] = v0, v1, v2
-    p[0] += v0 * dt_s
-    p[1] += v1 * dt_s
-    p[2] += v2 * dt_s
+    state[ov], state[ov + 1], state[ov + 2] = v0, v1, v2
+    state[op] += v0 * dt_s
+    state[op + 1] += v1 * dt_s
+    state[op + 2] += v2 * dt_s
 
 
-jit.on_warm_up(lambda: _step_kernel(np.zeros(3), np.zeros(3), 1.0, 0.0, 0.0, 4.0, 0.4, 2.0, 1e-3))
+def _kernel_vectors(
+    omega_n: float, max_speed: float, max_accel: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(state, params)`` of :data:`LAYOUT`: the parameters set, the state at rest at 0."""
+    params = np.zeros(LAYOUT.size("params"))
+    pv = LAYOUT.views("params", params, _AT)
+    pv["omega_n"][...] = omega_n
+    pv["max_speed"][...] = max_speed
+    pv["max_accel"][...] = max_accel
+    return np.zeros(LAYOUT.size("state")), params
+
+
+def _warm_up() -> None:
+    """Compile or load the kernel (its one type)."""
+    state, params = _kernel_vectors(4.0, 0.4, 2.0)
+    state[_AT[_GOAL]] = 1.0
+    _step_kernel(state, params, _AT, 1e-3)
+
+
+jit.on_warm_up(_warm_up)
 
 
 class TargetShaper:
@@ -91,31 +143,47 @@ class TargetShaper:
         self.max_speed = float(max_speed_mps)
         self.max_accel = float(max_accel_mps2)
         self.compiled = jit.use_compiled(compiled)
-        self.p = np.array(p0, dtype=float).reshape(3)
-        self.v = np.zeros(3)
+        # The state (LAYOUT) is one vector for the kernel and the reference; p and v view it.
+        self._state, self._params = _kernel_vectors(self.omega_n, self.max_speed, self.max_accel)
+        sv = LAYOUT.views("state", self._state, _AT)
+        self._p, self._v, self._goal = sv["p"], sv["v"], sv["goal"]
+        self._p[...] = np.asarray(p0, dtype=float).reshape(3)
+
+    @property
+    def p(self) -> np.ndarray:
+        """The shaped target ``(3,)``, m (a view of the state: copy it to keep it)."""
+        return self._p
+
+    @property
+    def v(self) -> np.ndarray:
+        """Its velocity ``(3,)``, m/s (a view of the state: copy it to keep it)."""
+        return self._v
 
     def reset(self, p0: np.ndarray) -> None:
         """Restart at ``p0`` at rest."""
-        self.p[:] = p0
-        self.v[:] = 0.0
+        self._p[:] = p0
+        self._v[:] = 0.0
 
     def step(self, goal: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Advance one period toward ``goal``; returns ``(p, v)`` (views, do not keep)."""
+        """Advance one period ``dt_s`` (s) toward ``goal`` ``(3,)``, m (module docstring).
+
+        Returns:
+            ``(p, v)``: the new target ``(3,)``, m, and its velocity ``(3,)``,
+            m/s (views of the state, do not keep).
+        """
         if self.compiled and type(goal) is np.ndarray and goal.shape == (3,):
-            g0, g1, g2 = goal.tolist()
-            _step_kernel(
-                self.p, self.v, float(g0), float(g1), float(g2),
-                self.omega_n, self.max_speed, self.max_accel, float(dt_s),
-            )  # fmt: skip
-            return self.p, self.v
+            self._goal[...] = goal
+            _step_kernel(self._state, self._params, _AT, float(dt_s))
+            return self._p, self._v
+        p, v = self._p, self._v
         w = self.omega_n
-        a = w * w * (goal - self.p) - 2.0 * w * self.v
+        a = w * w * (goal - p) - 2.0 * w * v
         na = float(np.sqrt(a @ a))
         if na > self.max_accel:
             a *= self.max_accel / na
-        self.v += a * dt_s
-        nv = float(np.sqrt(self.v @ self.v))
+        v += a * dt_s
+        nv = float(np.sqrt(v @ v))
         if nv > self.max_speed:
-            self.v *= self.max_speed / nv
-        self.p += self.v * dt_s
-        return self.p, self.v
+            v *= self.max_speed / nv
+        p += v * dt_s
+        return p, v

@@ -89,3 +89,18 @@ def test_new_pairings_run_as_json(tmp_path, scenario):
     assert metrics["success"] is True
     assert json.loads((out / "metrics.json").read_text()) == metrics
     assert (out / "trial.mcap").stat().st_size > 0 and (out / "timeline.png").exists()
+
+
+@pytest.mark.slow
+def test_notes_print_verbatim(tmp_path, capsys):
+    """A note's brackets are text, not console markup (``handoverkit[video]`` stays whole)."""
+    pytest.importorskip("mujoco")
+    try:
+        import imageio_ffmpeg  # noqa: F401
+    except ImportError:
+        expect = "pip install 'handoverkit[video]'"
+    else:  # pragma: no cover - with the video extra: a written video or a GL note
+        expect = "video"
+    assert main(["run", "r2h", "--video", "--quiet", "--out", str(tmp_path)]) == 0
+    out = " ".join(capsys.readouterr().out.split())  # undo the console's line wrapping
+    assert expect in out

@@ -186,7 +186,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         console = Console()
         console.print(summary_table(result))
         for note in result.notes:
-            console.print(note)
+            console.print(note, markup=False, highlight=False)  # notes are plain text
     return EXIT_OK
 
 

@@ -89,9 +89,10 @@ def _speed(trial: Trial, role: str) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def _title(meta: dict[str, Any], metrics: dict[str, Any] | None) -> str:
+    controller = meta.get("controller", "?")
     parts = [
         str(meta.get("scenario", "?")),
-        f"controller {meta.get('controller', '?')}",
+        "no controller (two people)" if controller is None else f"controller {controller}",
         f"object {meta.get('object', '?')}",
         f"seed {meta.get('seed', '?')}",
     ]

@@ -5,6 +5,8 @@
   IV-A, VI-2).
 - :mod:`~handoverkit.estimation.handover_pose`: where the handover will happen,
   from the partner's tracked hand (seed 000 V-C).
+- :mod:`~handoverkit.estimation.lugre`: the LuGre slip observer on the
+  rotation about the centre of rotation (seed 004 II-A, eq. 1-2).
 - :mod:`~handoverkit.estimation.smoothing`: Savitzky-Golay smoothing and
   differentiation, offline and causal (seed 000 IV-A).
 
@@ -24,6 +26,7 @@ from handoverkit.estimation.load_share import (
     LoadShareEstimator,
     LoadShareParams,
 )
+from handoverkit.estimation.lugre import LuGreObserver, LuGreParams
 from handoverkit.estimation.smoothing import SavitzkyGolayDifferentiator, savgol
 
 __all__ = [
@@ -33,6 +36,8 @@ __all__ = [
     "LoadShareEstimate",
     "LoadShareEstimator",
     "LoadShareParams",
+    "LuGreObserver",
+    "LuGreParams",
     "SavitzkyGolayDifferentiator",
     "savgol",
 ]

@@ -1,0 +1,247 @@
+"""Slip-avoiding grasp-force law ``f_n = f_nLS + f_nd`` (seed 004 II-A, eq. 3).
+
+Each tick the fingertip's measured contact wrench ``(f_n, f_t, tau_n)``
+gives
+
+- the *static* contribution: the minimum normal force keeping the load inside
+  the limit surface, :func:`~handoverkit.control.limit_surface.min_normal_force`,
+  with a margin and a floor, ``f_s = max(static_gain f_nLS, min_force_N)``
+  (the seed group's ``fn_ls_gain = 1.1`` and ``min_fn = 1.0`` N);
+- the estimated slip speed ``omega`` about the centre of rotation, from the
+  LuGre observer (seed 004 eq. 1-2,
+  :class:`~handoverkit.estimation.lugre.LuGreObserver`) fed with the CoR
+  estimate ``c``, the maximum dry friction ``g(f_n, c)`` and ``y = tau_n - c
+  f_t``;
+- the *dynamic* contribution ``f_nd``, which drives ``omega`` to zero by a
+  linear (PI) action. A grasp force can only squeeze, so the action acts on
+  ``|omega|``: ``f_nd = K_p |omega| + I``, with a leaky integral ``dI/dt =
+  K_i |omega| - (K_i / K_dc) I`` (DC gain ``K_dc``), both clamped to ``[0,
+  max_dynamic_force_N]`` (anti-windup). Defaults from the seed group's
+  ``slipping_control.launch`` ("PARAMS Dyn Controller"): ``K_p = 13`` N s/rad,
+  ``K_i = 50`` N/rad, ``K_dc = 35`` N s/rad, ``max_fnd = 10`` N.
+
+The command is ``f_n = f_s + f_nd`` (eq. 3). In *static mode* ``f_nd = 0``
+(dynamic contribution disabled, its integral cleared); in *dynamic mode* it
+is active (seed 004 II-A; the switching is the handover FSM's, Section III).
+Below the contact threshold (``contact_force_thr = 0.8`` N in the seed
+group's launch file) the fingertip is not touching: the observer and the
+integral are reset and only the floor is commanded.
+
+Bad samples never raise inside the loop: a non-finite value or ``dt_s <= 0``
+is rejected, the last command is held, :attr:`GraspForceController.n_rejected`
+counts it and :attr:`GraspForceController.last_sample_valid` is ``False``.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+from handoverkit.control.limit_surface import (
+    LimitSurfaceParams,
+    cor_friction_torque,
+    estimate_cor,
+    limit_surface_table,
+    min_normal_force,
+)
+from handoverkit.errors import ConfigError
+from handoverkit.estimation.lugre import LuGreObserver, LuGreParams
+
+__all__ = ["GraspForceController", "GraspForceParams", "GraspMode", "static_grasp_force"]
+
+
+class GraspMode(enum.Enum):
+    """Control modality of seed 004 II-A."""
+
+    STATIC = "static"
+    DYNAMIC = "dynamic"
+
+
+@dataclass(frozen=True)
+class GraspForceParams:
+    """Parameters of the grasp-force law (module docstring; seed 004 eq. 3).
+
+    Defaults: seed group's ``slipping_control.launch``.
+
+    Attributes:
+        static_gain: margin on ``f_nLS``, dimensionless (``fn_ls_gain``).
+        min_force_N: floor of the static contribution, N (``min_fn``).
+        p_gain: proportional gain on ``|omega|``, N s / rad (``dyn_p_gain``).
+        i_gain: integral gain on ``|omega|``, N / rad (``dyn_i_gain``).
+        integrator_dc_gain: DC gain of the leaky integral, N s / rad
+            (``dyn_integrator_dc_gain``).
+        max_dynamic_force_N: clamp of ``f_nd``, N (``max_fnd``).
+        contact_threshold_N: measured normal force meaning contact, N
+            (``contact_force_thr``).
+        limit_surface: fingertip contact parameters.
+        lugre: slip-observer parameters.
+    """
+
+    static_gain: float = 1.1  # 1
+    min_force_N: float = 1.0  # N
+    p_gain: float = 13.0  # N s / rad
+    i_gain: float = 50.0  # N / rad
+    integrator_dc_gain: float = 35.0  # N s / rad
+    max_dynamic_force_N: float = 10.0  # N
+    contact_threshold_N: float = 0.8  # N
+    limit_surface: LimitSurfaceParams = field(default_factory=LimitSurfaceParams)
+    lugre: LuGreParams = field(default_factory=LuGreParams)
+
+    def __post_init__(self) -> None:
+        for name, low, strict in (
+            ("static_gain", 1.0, False),
+            ("min_force_N", 0.0, True),
+            ("p_gain", 0.0, False),
+            ("i_gain", 0.0, False),
+            ("integrator_dc_gain", 0.0, True),
+            ("max_dynamic_force_N", 0.0, False),
+            ("contact_threshold_N", 0.0, False),
+        ):
+            v = getattr(self, name)
+            ok = (
+                not isinstance(v, bool)
+                and isinstance(v, int | float)
+                and math.isfinite(v)
+                and (v > low if strict else v >= low)
+            )
+            if not ok:
+                rel = ">" if strict else ">="
+                raise ConfigError(
+                    f"GraspForceParams.{name}: expected a finite number {rel} {low}, got {v!r}"
+                )
+        if not isinstance(self.limit_surface, LimitSurfaceParams):
+            raise ConfigError(
+                "GraspForceParams.limit_surface: expected LimitSurfaceParams, got "
+                f"{type(self.limit_surface).__name__}"
+            )
+        if not isinstance(self.lugre, LuGreParams):
+            raise ConfigError(
+                f"GraspForceParams.lugre: expected LuGreParams, got {type(self.lugre).__name__}"
+            )
+
+
+def static_grasp_force(f_t: float, tau_n: float, params: GraspForceParams) -> float:
+    """Static contribution ``max(static_gain f_nLS(f_t, tau_n), min_force_N)``, N."""
+    f_ls = min_normal_force(f_t, tau_n, params.limit_surface)
+    return max(params.static_gain * f_ls, params.min_force_N)
+
+
+class GraspForceController:
+    """Grasp-force law of seed 004 eq. 3, one :meth:`step` per control tick.
+
+    Args:
+        params: law parameters (defaults: the seed group's).
+        mode: initial modality, a :class:`GraspMode` or its value.
+
+    Attributes:
+        f_n_cmd: last commanded normal force, N (the floor before any sample).
+        f_n_ls: last ``f_nLS``, N.
+        f_n_dynamic: last dynamic contribution ``f_nd``, N.
+        omega: last estimated slip speed about the CoR, rad/s.
+        cor_m: last CoR estimate ``c``, m.
+        in_contact: whether the last accepted sample was above the contact threshold.
+        n_rejected: number of rejected samples.
+        last_sample_valid: whether the last sample was accepted.
+    """
+
+    def __init__(
+        self, params: GraspForceParams | None = None, mode: GraspMode | str = GraspMode.STATIC
+    ) -> None:
+        self.params = GraspForceParams() if params is None else params
+        if not isinstance(self.params, GraspForceParams):
+            raise ConfigError(
+                "GraspForceController.params: expected GraspForceParams, got "
+                f"{type(self.params).__name__}"
+            )
+        self.observer = LuGreObserver(self.params.lugre)
+        ls = self.params.limit_surface
+        limit_surface_table(ls.k, ls.max_cor_tilde)  # built here, not in the first tick
+        self._mode = self._parse_mode(mode)
+        self.n_rejected = 0
+        self.reset()
+
+    @staticmethod
+    def _parse_mode(mode: GraspMode | str) -> GraspMode:
+        try:
+            return GraspMode(mode)
+        except ValueError:
+            valid = ", ".join(m.value for m in GraspMode)
+            raise ConfigError(
+                f"GraspForceController.mode: expected one of {valid}, got {mode!r}"
+            ) from None
+
+    @property
+    def mode(self) -> GraspMode:
+        """The current modality; setting it to static clears the dynamic contribution."""
+        return self._mode
+
+    @mode.setter
+    def mode(self, mode: GraspMode | str) -> None:
+        self._mode = self._parse_mode(mode)
+        if self._mode is GraspMode.STATIC:
+            self._integral = 0.0
+            self.f_n_dynamic = 0.0
+
+    def reset(self) -> None:
+        """Back to no contact: floor command, observer and integral cleared."""
+        self.observer.reset()
+        self._integral = 0.0
+        self.f_n_cmd = self.params.min_force_N
+        self.f_n_ls = 0.0
+        self.f_n_dynamic = 0.0
+        self.omega = 0.0
+        self.cor_m = 0.0
+        self.in_contact = False
+        self.last_sample_valid = True
+
+    def step(self, dt_s: float, f_n_meas: float, f_t_meas: float, tau_n_meas: float) -> float:
+        """One tick of eq. 3: measured contact wrench -> commanded normal force, N.
+
+        Args:
+            dt_s: tick length, s (> 0).
+            f_n_meas: measured normal force, N.
+            f_t_meas: measured tangential force, N (signed).
+            tau_n_meas: measured torsional moment, N m (signed).
+
+        Returns:
+            The commanded normal force, N; the held last command for a bad sample.
+        """
+        try:
+            values = (float(dt_s), float(f_n_meas), float(f_t_meas), float(tau_n_meas))
+        except (TypeError, ValueError):
+            values = (math.nan,) * 4
+        if not all(math.isfinite(v) for v in values) or values[0] <= 0.0:
+            self.n_rejected += 1
+            self.last_sample_valid = False
+            return self.f_n_cmd
+        dt, f_n, f_t, tau_n = values
+        p = self.params
+        self.last_sample_valid = True
+        self.f_n_ls = min_normal_force(f_t, tau_n, p.limit_surface)
+        f_static = max(p.static_gain * self.f_n_ls, p.min_force_N)
+        self.in_contact = f_n >= p.contact_threshold_N and f_n > 0.0
+        if not self.in_contact:
+            self.observer.reset()
+            self._integral = 0.0
+            self.omega = 0.0
+            self.cor_m = 0.0
+            self.f_n_dynamic = 0.0
+            self.f_n_cmd = p.min_force_N
+            return self.f_n_cmd
+        self.cor_m = estimate_cor(f_t, tau_n, f_n, p.limit_surface)
+        g = cor_friction_torque(f_n, self.cor_m, p.limit_surface)
+        self.omega = self.observer.step(dt, tau_n - self.cor_m * f_t, g, self.cor_m)
+        if self._mode is GraspMode.DYNAMIC:
+            speed = abs(self.omega)
+            leak = p.i_gain / p.integrator_dc_gain
+            self._integral = min(
+                max((self._integral + dt * p.i_gain * speed) / (1.0 + dt * leak), 0.0),
+                p.max_dynamic_force_N,
+            )
+            self.f_n_dynamic = min(p.p_gain * speed + self._integral, p.max_dynamic_force_N)
+        else:
+            self._integral = 0.0
+            self.f_n_dynamic = 0.0
+        self.f_n_cmd = f_static + self.f_n_dynamic
+        return self.f_n_cmd

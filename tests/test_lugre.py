@@ -1,0 +1,93 @@
+"""LuGre slip observer about the CoR (seed 004 eq. 1-2): sticking, sliding, integration."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from handoverkit.errors import ConfigError, InputError
+from handoverkit.estimation import LuGreObserver, LuGreParams
+from handoverkit.estimation.lugre import lugre_derivatives, lugre_step
+
+P = LuGreParams()
+G = 0.0167  # N m, ~ the maximum torsion of a 5 N grip (control.limit_surface defaults)
+
+
+def _run(obs: LuGreObserver, y: float, g: float, c: float, t_s: float, dt: float = 1e-3):
+    omegas = [obs.step(dt, y, g, c) for _ in range(round(t_s / dt))]
+    return np.array(omegas)
+
+
+def test_defaults_are_the_seed_groups():
+    assert (P.sigma_0, P.sigma_1, P.inertia_kgm2, P.mass_kg, P.min_dry_torque_Nm) == (
+        50.0,
+        0.02,
+        7.4013e-4,
+        0.350,
+        0.001,
+    )
+    assert P.max_substep_s == 2.5e-4
+
+
+def test_a_load_inside_the_surface_sticks():
+    obs = LuGreObserver()
+    omega = _run(obs, 0.5 * G, G, 0.0, 0.6)
+    assert np.abs(omega[-100:]).max() < 1e-4  # rad/s: firmly held
+    assert obs.zeta == pytest.approx(0.5 * G / P.sigma_0, rel=1e-3)  # bristles carry the load
+    # the presliding rotation after the load step stays under a milliradian (0.06 deg)
+    assert abs(np.sum(omega) * 1e-3) < 1e-3
+
+
+def test_a_load_beyond_the_surface_slides_at_the_viscous_speed():
+    obs = LuGreObserver()
+    omega = _run(obs, 1.5 * G, G, 0.0, 1.0)
+    assert omega[-1] == pytest.approx(0.5 * G / P.sigma_1, rel=1e-3)  # (y - g) / sigma_1
+    assert obs.zeta == pytest.approx(G / P.sigma_0, rel=1e-6)  # dry friction saturated at g
+    obs.reset()
+    assert _run(obs, -1.5 * G, G, 0.0, 1.0)[-1] == pytest.approx(-0.5 * G / P.sigma_1, rel=1e-3)
+
+
+def test_the_cor_distance_adds_inertia():
+    # Larger inertia about a far CoR (I_o + M_o c^2) -> slower build-up of the same slip.
+    c = 0.1
+    near = _run(LuGreObserver(), 1.5 * G, G, 0.0, 0.05)
+    far = _run(LuGreObserver(), 1.5 * G, G, c, 0.05)
+    assert far[-1] < 0.5 * near[-1]
+    ratio = (P.inertia_kgm2 + P.mass_kg * c * c) / P.inertia_kgm2
+    # in the first tick, before the bristles load, the speed is l y dt
+    assert near[0] / far[0] == pytest.approx(ratio, rel=0.05)
+
+
+def test_the_step_matches_a_fine_reference_integration():
+    rng = np.random.default_rng(0)
+    y_seq = G * (0.8 + 0.8 * rng.random(200))
+    z, w = 0.0, 0.0
+    zr, wr = 0.0, 0.0
+    h = 1e-6
+    for y in y_seq:
+        z, w = lugre_step(z, w, 1e-3, y, G, 0.002, P)
+        for _ in range(1000):
+            dz, dw = lugre_derivatives(zr, wr, y, G, 0.002, P)
+            zr, wr = zr + h * dz, wr + h * dw
+    assert w == pytest.approx(wr, rel=0.02, abs=1e-3)
+    assert z == pytest.approx(zr, rel=0.02)
+
+
+def test_bad_input_raises_and_keeps_the_state():
+    obs = LuGreObserver()
+    obs.step(1e-3, 0.5 * G, G)
+    state = (obs.zeta, obs.omega)
+    for args in ((math.nan, G, G), (1e-3, math.inf, G), (0.0, G, G), (1e-3, G, -1.0)):
+        with pytest.raises(InputError, match=r"LuGreObserver\.step"):
+            obs.step(*args)
+    assert (obs.zeta, obs.omega) == state
+
+
+@pytest.mark.parametrize("field", ["sigma_0", "sigma_1", "inertia_kgm2", "mass_kg"])
+def test_bad_parameters_are_refused_by_name(field):
+    with pytest.raises(ConfigError, match=f"LuGreParams.{field}"):
+        LuGreParams(**{field: -1.0})
+    with pytest.raises(ConfigError, match=r"LuGreObserver\.params"):
+        LuGreObserver(params="fast")  # type: ignore[arg-type]

@@ -46,7 +46,7 @@ from handoverkit.control.impedance import ImpedanceController
 from handoverkit.hands import HandParams
 from handoverkit.human.hand import HumanHandParams
 from handoverkit.party import Command, Observation, TrackedPose
-from handoverkit.sim.arm import Arm
+from handoverkit.sim.arm import Arm, ArmState
 from handoverkit.sim.human_hand import HumanHand
 from handoverkit.sim.sensors import SampledSensor, SensorsConfig
 
@@ -154,6 +154,8 @@ class RobotBody:
         self.root_body = root_body
         self.pad_geoms = pad_geoms
         self.tau = np.zeros(arm.n_joints)
+        self._state: ArmState | None = None
+        self._state_fresh = False
         self._poses = _PoseCache()
         self._ft_absent = [0.0] + [math.nan] * 6
 
@@ -184,6 +186,7 @@ class RobotBody:
     def observe(self, t: float, cues: tuple[str, ...]) -> Observation:
         """The robot's observation: encoders and kinematics, F/T, pads, the tracked partner."""
         s = self.arm.read_state()  # overwritten next tick: the observation gets copies
+        self._state, self._state_fresh = s, True  # apply() this tick reuses it
         p_ft, q_ft = self.arm.ft_pose()
         w, _ = self.ft.read(t)
         fingers, _ = self.fingers.read(t)
@@ -207,7 +210,11 @@ class RobotBody:
     def apply(self, cmd: Command) -> None:
         """Impedance law and gripper law -> actuator controls (joint torques in :attr:`tau`)."""
         arm = self.arm
-        s = arm.read_state()  # pose, twist, J, M, bias, q, dq, fingers: one buffer, one call
+        # Pose, twist, J, M, bias, q, dq, fingers: one buffer, one call; read by
+        # observe() earlier this tick when the party decided (the state of one
+        # tick does not change between a party's step and the actuation).
+        s = self._state if self._state_fresh and self._state is not None else arm.read_state()
+        self._state_fresh = False
         tau = self.impedance.torque(
             s.J, s.twist_tcp, s.p_world_tcp, s.q_world_tcp, cmd, s.bias, s.M, s.q, s.dq
         )

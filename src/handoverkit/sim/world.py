@@ -292,7 +292,7 @@ class World:
             else:
                 alone_since = None
             if t_end_pending is None and (
-                contacts.object_on_environment or sc.object_pos()[2] < 0.2
+                contacts.object_on_environment or d.xipos[sc.object_body, 2] < 0.2
             ):
                 end_reason = "drop"
                 t_end_pending = t + _DROP_LINGER_S

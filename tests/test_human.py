@@ -827,3 +827,180 @@ def test_two_simulated_humans_hand_over_a_bottle() -> None:
     assert tr.values("/truth/object/pose")[-1, 2] > 0.8
     f_r = tr.values("/truth/receiver/wrench")[-1, 2]
     assert f_r == pytest.approx(get_object("bottle").weight_N, rel=0.1)
+
+
+# --------------------------------------------------------------------------- abort and toucher
+
+
+def _drive_receiver(h: SimulatedHuman, p_obj: np.ndarray, t_end: float) -> list[tuple]:
+    """Run a receiver against a scripted world without a simulator.
+
+    The arm tracks its target perfectly; the object stays at ``p_obj``; the
+    hand closes on it (opening 7 cm, pads pressing 5 N) when its grip comes
+    on within 1 cm of the receiver grasp point, and holds it while the grip
+    stays on, else it is open (11 cm); a holding hand's pads carry the
+    feed-forward it lifts with.
+    Returns ``(t, Command)`` for every tick.
+    """
+    goal = p_obj + h.obj.grasp_offset(False)
+    dt = 1e-3
+    t = 0.0
+    p = np.array(h.params.p_world_start)
+    h.reset(_obs(t, p))
+    out: list[tuple] = []
+    closed = False
+    cues: tuple[str, ...] = ("go",)
+    while t < t_end:
+        t += dt
+        width, normal, load = 0.11, 0.0, 0.0
+        if closed:
+            width, normal, load = 0.07, 5.0, out[-1][1].wrench_ff[2]
+        c = h.step(_obs(t, p, obj=p_obj, cues=cues, width=width, normal=normal, tangential=load))
+        cues = ()
+        out.append((t, c))
+        p = c.p_world_target.copy()
+        closed = c.grip_force_N > 0.0 and (closed or np.linalg.norm(p - goal) < 0.01)
+    return out
+
+
+def _phase_runs(out: list[tuple]) -> list[tuple[str, float, float]]:
+    """``(phase, first t, last t)`` for each run of one phase, in order."""
+    runs: list[tuple[str, float, float]] = []
+    for t, c in out:
+        if runs and runs[-1][0] == c.phase:
+            runs[-1] = (c.phase, runs[-1][1], t)
+        else:
+            runs.append((c.phase, t, t))
+    return runs
+
+
+def test_aborting_receiver_shares_lets_go_backs_off_then_takes_the_object() -> None:
+    """Seed 004 Fig. 9: share the load, abort (open, move back, wait), grasp again, pull away."""
+    obj = get_object("bottle")
+    pr = HumanParams(
+        reaction_delay_s=0.1,
+        reach_duration_s=0.6,
+        load_filter_s=0.0,
+        abort_count=1,
+        abort_share=0.6,
+        abort_after_s=0.5,
+        abort_withdraw_m=0.04,
+        abort_wait_s=0.3,
+    )
+    h = SimulatedHuman(pr, Role.RECEIVER, obj=obj)
+    p_obj = np.array([0.6, 0.0, 1.0])
+    goal = p_obj + obj.grasp_offset(False)
+    out = _drive_receiver(h, p_obj, 6.0)
+    runs = _phase_runs(out)
+    seq = [r[0] for r in runs]
+    assert seq == [
+        "wait", "reach", "grasp", "transfer", "abort",
+        "reach", "grasp", "transfer", "retract", "done",
+    ]  # fmt: skip
+    W = obj.weight_N
+    by = {i: [c for t, c in out if runs[i][1] <= t <= runs[i][2]] for i in range(len(runs))}
+    # 1st transfer: shares abort_share of the weight by feed-forward, without raising the hand,
+    # for its ramp plus abort_after_s.
+    share = by[3]
+    ff = np.array([c.wrench_ff[2] for c in share])
+    assert ff.max() == pytest.approx(pr.load_compensation * pr.abort_share * W, rel=1e-6)
+    assert all(c.grip_force_N > 0.0 for c in share)
+    z = np.array([c.p_world_target[2] for c in share])
+    np.testing.assert_allclose(z, goal[2], atol=1e-9)
+    assert runs[3][2] - runs[3][1] == pytest.approx(
+        pr.transfer_duration_s + pr.abort_after_s, abs=2e-3
+    )
+    # Abort: the hand is open throughout, carries nothing, moves back abort_withdraw_m away
+    # from the partner (the receiver faces -x: back is +x) and waits there.
+    ab = by[4]
+    assert all(c.grip_force_N == 0.0 and c.wrench_ff[2] == 0.0 for c in ab)
+    x = np.array([c.p_world_target[0] for c in ab])
+    assert x.max() == pytest.approx(goal[0] + pr.abort_withdraw_m, abs=1e-6)
+    at_back = [
+        t for t, c in out if runs[4][1] <= t <= runs[4][2] and c.p_world_target[0] > x.max() - 1e-6
+    ]
+    assert at_back[-1] - at_back[0] >= pr.abort_wait_s - 2e-3
+    # 2nd transfer: the whole weight, raising the hand; then it retracts with it (the pull).
+    full = by[7]
+    assert max(c.wrench_ff[2] for c in full) == pytest.approx(pr.load_compensation * W)
+    assert full[-1].p_world_target[2] == pytest.approx(goal[2] + pr.raise_m, abs=1e-6)
+    last = out[-1][1]
+    assert last.phase == "done" and last.grip_force_N > 0.0
+    np.testing.assert_allclose(last.p_world_target[:2], np.array(pr.p_world_start)[:2], atol=1e-9)
+    # A nominal person in the same scripted world never aborts.
+    nominal = _phase_runs(
+        _drive_receiver(SimulatedHuman(HumanParams(), "receiver", obj=obj), p_obj, 4.0)
+    )
+    assert [r[0] for r in nominal] == ["wait", "reach", "grasp", "transfer", "retract", "done"]
+
+
+def test_toucher_pokes_from_both_sides_and_brushes_before_it_grasps() -> None:
+    obj = get_object("bottle")
+    pr = HumanParams(
+        reaction_delay_s=0.1,
+        reach_duration_s=0.6,
+        load_filter_s=0.0,
+        touch_count=3,
+        touch_dwell_s=0.2,
+        touch_move_s=0.1,
+        touch_press_m=0.01,
+    )
+    h = SimulatedHuman(pr, Role.RECEIVER, obj=obj)
+    p_obj = np.array([0.6, 0.0, 1.0])
+    goal = p_obj + obj.grasp_offset(False)
+    out = _drive_receiver(h, p_obj, 5.0)
+    runs = _phase_runs(out)
+    assert [r[0] for r in runs] == [
+        "wait",
+        "reach",
+        "touch",
+        "grasp",
+        "transfer",
+        "retract",
+        "done",
+    ]
+    touch = [c for t, c in out if c.phase == "touch"]
+    # Three touches of move + dwell + move each, with the hand open.
+    assert runs[2][2] - runs[2][1] == pytest.approx(3 * (2 * 0.1 + 0.2), abs=2e-3)
+    assert all(c.grip_force_N == 0.0 and c.wrench_ff[2] == 0.0 for c in touch)
+    off = np.array([c.p_world_target for c in touch]) - goal
+    d = 0.5 * (0.11 - obj.grip_width_m) + pr.touch_press_m  # pad 1 cm inside the surface
+    # A poke from each side along the closing axis (world y), and nothing along the approach.
+    assert off[:, 1].max() == pytest.approx(d, abs=1e-6)
+    assert off[:, 1].min() == pytest.approx(-d, abs=1e-6)
+    np.testing.assert_allclose(off[:, 0], 0.0, atol=1e-9)
+    # The brush: pressed on the + side, it sweeps 2 cm below to 2 cm above the grasp point.
+    pressed = off[np.abs(off[:, 1] - d) < 1e-6]
+    assert pressed[:, 2].min() == pytest.approx(-0.02, abs=1e-6)
+    assert pressed[:, 2].max() == pytest.approx(0.02, abs=1e-6)
+    # The pokes (before the brush) stay at the grasp height.
+    first_two = off[: int(2 * 0.4 / 1e-3) - 5]
+    np.testing.assert_allclose(first_two[:, 2], 0.0, atol=1e-9)
+    # Then it grasps at the grasp point and takes the object as a nominal receiver does.
+    grasp = [c for t, c in out if c.phase == "grasp"]
+    np.testing.assert_allclose(grasp[0].p_world_target, goal, atol=1e-9)
+    assert out[-1][1].phase == "done" and out[-1][1].grip_force_N > 0.0
+
+
+def test_abort_and_touch_parameters_are_validated() -> None:
+    assert HumanParams().abort_count == 0 and HumanParams().touch_count == 0  # nominal: off
+    assert HumanParams(abort_count=np.int64(2)).abort_count == 2
+    assert type(HumanParams(touch_count=np.int64(4)).touch_count) is int
+    bad = [
+        {"abort_count": -1},
+        {"abort_count": 1.0},
+        {"abort_count": True},
+        {"abort_count": 6},
+        {"touch_count": 21},
+        {"abort_share": 0.0},
+        {"abort_share": 1.2},
+        {"abort_after_s": -0.1},
+        {"abort_withdraw_m": 0.3},
+        {"abort_wait_s": math.nan},
+        {"touch_dwell_s": 6.0},
+        {"touch_move_s": 0.0},
+        {"touch_press_m": 0.06},
+    ]
+    for kw in bad:
+        with pytest.raises(ConfigError, match=next(iter(kw))):
+            HumanParams(**kw)  # type: ignore[arg-type]

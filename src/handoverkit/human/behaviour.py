@@ -41,6 +41,37 @@ anticipated load. Once it has felt at least ``full_load_fraction`` of the
 weight for ``full_load_hold_s`` it retracts with the object toward its start.
 A grasp that closes on nothing (opening below 5 mm) reopens and reaches again.
 
+**Aborting receiver** (``abort_count > 0``, seed 004 III-B and Fig. 9; the
+``abort`` profile): its first ``abort_count`` grasps only *share* the load:
+the upward feed-forward ramps to ``abort_share`` of the weight (seed 004
+eq. 17's Sharing cue, ``nu_s = 0.5``) with no raise, and is held
+``abort_after_s`` (how much load it actually takes also depends on the giver's
+stiffness: against the threshold robot's 600 N/m the robot still senses about
+0.5-0.75 of it); then it changes its mind (phase
+``abort``): it opens its hand (until the pads have opened 1 cm past the
+object, at most 0.4 s), moves it back ``abort_withdraw_m`` away from the
+partner over ``_WITHDRAW_S``, and waits there ``abort_wait_s`` (the giver
+feels its load come back, eq. 18). Then it reaches again (0.5 s), grasps, and
+this time takes the whole load and retracts with it: the pull away from the
+giver is the haptic cue that lets a giver release (eq. 19). A nominal person
+has ``abort_count = 0`` and never aborts.
+
+**Toucher** (``touch_count > 0``; the ``toucher`` profile; seed 004 Fig. 9,
+t = 3-14 s, "the human operator touches the object from different
+directions"): once its reach has brought the open hand to the grasp point it
+touches the object ``touch_count`` times without grasping (phase ``touch``),
+cycling through a poke from one side, a poke from the other side and a brush
+(pressed on one side, sweeping from 2 cm below to 2 cm above the grasp point
+along the hand's up axis). A poke moves the open hand along its closing
+axis until its pad would be ``touch_press_m`` inside the object's surface
+(the opening at the start of the touches, minus the object's grip width, over
+two, plus ``touch_press_m``: the arm's spring presses the pad on with about
+``k touch_press_m``), over ``touch_move_s``, holds ``touch_dwell_s``, and
+comes back over ``touch_move_s``; a brush sweeps during its dwell. Offsets are
+taken from the grasp point as seen, so the touches follow an object that
+moves. Then it grasps and takes the object as a nominal receiver does. A
+giver that lets go on any touch drops it; seed 004's haptic giver does not.
+
 **Giver** (``wait -> reach -> present -> transfer -> release -> retract ->
 done``): starts holding the object (the world starts the hand closed on it)
 with the grip for the object's known weight; on ``"go"`` plus delay presents
@@ -163,7 +194,29 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "load_filter_s": (0.0, 1.0, True),
     "load_compensation": (0.0, 1.5, True),
     "max_spring_force_N": (0.0, 500.0, False),
+    "abort_share": (0.0, 1.0, False),
+    "abort_after_s": (0.0, 10.0, True),
+    "abort_withdraw_m": (0.0, 0.2, True),
+    "abort_wait_s": (0.0, 10.0, True),
+    "touch_dwell_s": (0.0, 5.0, True),
+    "touch_move_s": (0.05, 5.0, True),
+    "touch_press_m": (0.0, 0.05, True),
 }
+
+# Integer fields: field -> (low, high), both inclusive.
+_COUNTS: dict[str, tuple[int, int]] = {
+    "abort_count": (0, 5),
+    "touch_count": (0, 20),
+}
+
+_WITHDRAW_S = 0.5
+"""An aborting receiver's move back takes this long, s (a short, unhurried move)."""
+
+_REACH_AGAIN_S = 0.5
+"""A receiver reaching again after an abort or an empty grasp takes this long, s."""
+
+_BRUSH_M = 0.02
+"""A toucher's brush sweeps this far below to this far above the grasp point, m."""
 
 
 @dataclass(frozen=True)
@@ -217,6 +270,24 @@ class HumanParams:
         load_filter_s: time constant of the felt-load low pass, s.
         load_compensation: share of the carried load the arm lifts by feed-forward.
         max_spring_force_N: largest force the arm's spring exerts, N.
+        abort_count: how many grasps a receiver aborts before it takes the
+            object (0: never, the nominal person; the ``abort`` profile: 1).
+        abort_share: share of the weight an aborting receiver lifts by
+            feed-forward while sharing, 0-1 (``abort`` draws 0.55-0.8).
+        abort_after_s: an aborting receiver shares the load this long after
+            its ramp before letting go, s (seed 004 Fig. 9: about 2.5 s;
+            ``abort`` draws 1.0-2.0 to fit a 10 s trial).
+        abort_withdraw_m: how far it moves its open hand back, away from the
+            partner, m ("a few cm"; ``abort`` draws 3-6 cm).
+        abort_wait_s: how long it waits, hand back, before reaching again, s
+            (seed 004 Fig. 9: about 2 s; ``abort`` draws 1.0-2.0).
+        touch_count: how many times a receiver touches the object without
+            grasping before it grasps (0: never, the nominal person; the
+            ``toucher`` profile draws 3-5).
+        touch_dwell_s: how long each touch stays on the object, s.
+        touch_move_s: the move onto and off the object of each touch, s.
+        touch_press_m: how far past the object's surface a touch aims, m
+            (the arm's spring presses with about ``k touch_press_m``).
     """
 
     hand: HumanHandParams = field(default_factory=HumanHandParams)
@@ -251,6 +322,15 @@ class HumanParams:
     load_filter_s: float = 0.02  # s
     load_compensation: float = 0.9  # -
     max_spring_force_N: float = 25.0  # N
+    abort_count: int = 0  # -
+    abort_share: float = 0.6  # -
+    abort_after_s: float = 1.5  # s
+    abort_withdraw_m: float = 0.04  # m
+    abort_wait_s: float = 1.5  # s
+    touch_count: int = 0  # -
+    touch_dwell_s: float = 0.4  # s
+    touch_move_s: float = 0.3  # s
+    touch_press_m: float = 0.01  # m
 
     def __post_init__(self) -> None:
         if not isinstance(self.hand, HumanHandParams):
@@ -281,6 +361,13 @@ class HumanParams:
                 raise ConfigError(
                     f"HumanParams.{f.name}: expected a number in {lo_s}{lo:g}, {hi:g}], got {v!r}"
                 )
+        for name, (lo_n, hi_n) in _COUNTS.items():
+            n = getattr(self, name)
+            if isinstance(n, bool) or not isinstance(n, int | np.integer) or not lo_n <= n <= hi_n:
+                raise ConfigError(
+                    f"HumanParams.{name}: expected a whole number in {lo_n}..{hi_n}, got {n!r}"
+                )
+            object.__setattr__(self, name, int(n))
         if self.grasp_force_N > self.hand.max_grip_force_N:
             raise ConfigError(
                 f"HumanParams.grasp_force_N: expected <= hand.max_grip_force_N "
@@ -380,6 +467,8 @@ class SimulatedHuman:
                 f"vertical, got q = {params.q_world_hand!r}"
             )
         self._u_front = _vec3(front / n)  # horizontal direction toward the partner
+        self._u_close = _vec3(rotate(self._q_hand, np.array([0.0, 1.0, 0.0])))  # closing axis
+        self._u_up = _vec3(rotate(self._q_hand, np.array([1.0, 0.0, 0.0])))  # the hand's up
         self._reset_state(params.p_world_start, 0.0)
 
     # -- state ---------------------------------------------------------------
@@ -407,6 +496,10 @@ class SimulatedHuman:
         self._ff_transfer = 0.0
         self._pull = 0.0
         self._share_min = 1.0
+        self._aborts_left = self.params.abort_count
+        self._t_opened: float | None = None
+        self._touches_left = self.params.touch_count
+        self._touch_plan: list[tuple[_Vec3, _Vec3, float]] = []
 
     def reset(self, obs: Observation) -> None:
         """Start a trial: hold the hand where it is (giver: holding the object)."""
@@ -581,15 +674,46 @@ class SimulatedHuman:
                 return self._p_hold, _ZERO3, 0.0, 0.0
             self._enter("reach", t)
             self._start_move(seen if seen is not None else self._guess, pr.reach_duration_s, t)
+        if self.phase == "abort":
+            # Changed its mind (seed 004 Fig. 9): open, move back, wait, reach again.
+            if self._t_opened is None:
+                w = obs.gripper_width_m
+                opened = math.isfinite(w) and w >= self.obj.grip_width_m + 0.01
+                if not opened and t - self._t_phase < 0.4:
+                    return self._p_hold, _ZERO3, 0.0, 0.0
+                self._t_opened = t
+                h, u, d = self._p_hold, self._u_front, pr.abort_withdraw_m
+                self._start_move(
+                    (h[0] - d * u[0], h[1] - d * u[1], h[2] - d * u[2]), _WITHDRAW_S, t
+                )
+            p_t, v_t, tau = self._moving(t)
+            if tau < 1.0 or t - self._t_opened < _WITHDRAW_S + pr.abort_wait_s:
+                return p_t, v_t, 0.0, 0.0
+            self._t_opened = None
+            self._enter("reach", t)
+            self._start_move(seen if seen is not None else self._p_hold, _REACH_AGAIN_S, t)
         if self.phase == "reach":
             if seen is not None:
                 self._goal = seen  # online correction: re-aim at the object as seen
             p_t, v_t, _ = self._moving(t)
             if _dist(p_now, self._goal) < pr.close_distance_m:
                 self._p_hold = self._goal
-                self._enter("grasp", t)
+                if self._touches_left > 0:
+                    self._touch_plan = self._plan_touches(obs)
+                    self._touches_left = 0
+                    self._enter("touch", t)
+                else:
+                    self._enter("grasp", t)
             else:
                 return p_t, v_t, 0.0, 0.0
+        if self.phase == "touch":
+            if seen is not None:
+                self._p_hold = seen  # touches are placed on the object as seen
+            off, v_t, done = self._touch_offset(t - self._t_phase)
+            h = self._p_hold
+            if not done:
+                return (h[0] + off[0], h[1] + off[1], h[2] + off[2]), v_t, 0.0, 0.0
+            self._enter("grasp", t)
         if self.phase == "grasp":
             if seen is not None:
                 self._p_hold = seen  # keep tracking the object until the pads touch
@@ -605,11 +729,21 @@ class SimulatedHuman:
             if math.isfinite(w_now) and w_now < 0.005 and t - self._t_phase > 0.05:
                 # Closed on nothing: open and reach again.
                 self._enter("reach", t)
-                self._start_move(seen if seen is not None else self._goal, 0.5, t)
+                self._start_move(seen if seen is not None else self._goal, _REACH_AGAIN_S, t)
                 return self._p_cmd, _ZERO3, 0.0, 0.0
             if not (touching or stalled):
                 return self._p_hold, _ZERO3, 0.0, pr.grasp_force_N
             self._enter("transfer", t)
+        if self.phase == "transfer" and self._aborts_left > 0:
+            # Sharing only (seed 004 eq. 17): part of the weight, no raise, then abort.
+            s = _smooth((t - self._t_phase) / pr.transfer_duration_s)
+            load_ant = pr.abort_share * W * s
+            grip = max(self._grip(max(self._load, load_ant)), pr.grasp_force_N)
+            if t - self._t_phase < pr.transfer_duration_s + pr.abort_after_s:
+                return self._p_hold, _ZERO3, pr.load_compensation * load_ant, grip
+            self._aborts_left -= 1
+            self._enter("abort", t)
+            return self._p_hold, _ZERO3, 0.0, 0.0
         if self.phase == "transfer":
             s = _smooth((t - self._t_phase) / pr.transfer_duration_s)
             load_ant = W * s
@@ -634,6 +768,54 @@ class SimulatedHuman:
                 self.phase = "done"
             return p_t, v_t, pr.load_compensation * W, grip
         raise AssertionError(f"unknown receiver phase {self.phase!r}")  # pragma: no cover
+
+    def _plan_touches(self, obs: Observation) -> list[tuple[_Vec3, _Vec3, float]]:
+        """The toucher's moves: ``(offset from, offset to, duration)`` from the grasp point.
+
+        Touch ``i`` is a poke from the ``+`` side, a poke from the ``-`` side or
+        a brush, by ``i mod 3``. A poke puts the open hand's pad
+        ``touch_press_m`` past the object's surface along the closing axis.
+        """
+        pr = self.params
+        w = obs.gripper_width_m
+        g = self.obj.grip_width_m
+        if not (math.isfinite(w) and w > g):
+            w = pr.hand.max_aperture_m
+        d = 0.5 * (w - g) + pr.touch_press_m
+        c, u = self._u_close, self._u_up
+
+        def at(side: float, up: float) -> _Vec3:
+            return (
+                side * c[0] + up * u[0],
+                side * c[1] + up * u[1],
+                side * c[2] + up * u[2],
+            )
+
+        plan: list[tuple[_Vec3, _Vec3, float]] = []
+        for i in range(pr.touch_count):
+            kind = i % 3
+            if kind < 2:  # a poke from one side, then from the other
+                on = at(d if kind == 0 else -d, 0.0)
+                plan += [(_ZERO3, on, pr.touch_move_s), (on, on, pr.touch_dwell_s)]
+            else:  # a brush: pressed on one side, sweeping up along the surface
+                lo, hi = at(d, -_BRUSH_M), at(d, _BRUSH_M)
+                plan += [(_ZERO3, lo, pr.touch_move_s), (lo, hi, pr.touch_dwell_s)]
+                on = hi
+            plan.append((on, _ZERO3, pr.touch_move_s))
+        return plan
+
+    def _touch_offset(self, t_rel: float) -> tuple[_Vec3, _Vec3, bool]:
+        """Where the touch plan puts the hand ``t_rel`` into it: offset, velocity, done."""
+        for a, b, T in self._touch_plan:
+            if t_rel < T:
+                x = t_rel / T
+                s = _smooth(x)
+                ds = 30.0 * x * x * (1.0 - x) ** 2 / T
+                d = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
+                p = (a[0] + d[0] * s, a[1] + d[1] * s, a[2] + d[2] * s)
+                return p, (d[0] * ds, d[1] * ds, d[2] * ds), False
+            t_rel -= T
+        return _ZERO3, _ZERO3, True
 
     # -- giver ------------------------------------------------------------------
 

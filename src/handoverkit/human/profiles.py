@@ -42,12 +42,33 @@ post-unloading safety grip        0.1-0.2 s               Chan et al. 2012
 full-load hold (receiver)         0.1-0.2 s               issue 3
 retract duration                  0.6-1.0 s               like the reach
 ================================  ======================  ==============================
+
+Other profiles draw the nominal person, then replace a few fields (drawn after
+the nominal draws, so a seed's person differs from its nominal twin only
+there). As giver they behave nominally: both change the receiver only.
+
+================================  ======================  ==============================
+profile: parameter                range                   source
+================================  ======================  ==============================
+``abort``: aborts                 1                       seed 004 Fig. 9, eq. 18
+``abort``: feed-forward sharing   0.55-0.8 of the weight  seed 004 eq. 17 (nu_s = 0.5)
+``abort``: shares for             1.0-2.0 s               seed 004 Fig. 9 (about 2.5 s)
+``abort``: withdraws              3-6 cm                  "a few cm" (issue 10)
+``abort``: waits                  1.0-2.0 s               seed 004 Fig. 9 (about 2 s)
+``toucher``: touches              3-5                     seed 004 Fig. 9 (t = 3-14 s)
+``toucher``: each touch dwells    0.3-0.6 s               issue 10 ("a few seconds")
+``toucher``: move on / off        0.25-0.4 s              a quick poke
+``toucher``: presses past surface 0.5-1.5 cm              2-9 N at 200-600 N/m
+================================  ======================  ==============================
+
+The shorter sharing and waiting than in seed 004 keep a whole ``abort`` trial
+(share, abort, wait, grasp again, take) inside the scenario's 10 s timeout.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -61,15 +82,17 @@ __all__ = [
     "HumanProfile",
     "HumanSampler",
     "register_profile",
+    "sample_abort",
     "sample_human",
     "sample_nominal",
+    "sample_toucher",
 ]
 
 HumanSampler = Callable[[np.random.Generator, Role], HumanParams]
 """Draws one person's parameters for a role from the trial's generator."""
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class HumanProfile:
     """A named way of drawing simulated humans."""
 
@@ -183,4 +206,55 @@ register_profile(
     "nominal",
     sample_nominal,
     description="a cooperative adult: every parameter uniform in its literature range",
+)
+
+
+def sample_abort(rng: np.random.Generator, role: Role) -> HumanParams:
+    """The ``abort`` person (seed 004 Fig. 9): shares the load, lets go, then takes it.
+
+    As receiver it grasps, takes 0.55-0.8 of the weight for 1-2 s, opens and
+    moves its hand back 3-6 cm, waits 1-2 s, grasps again and this time takes
+    the load and pulls the object away. The nominal person otherwise.
+    """
+    p = sample_nominal(rng, role)
+    u = rng.uniform
+    return dataclasses.replace(
+        p,
+        abort_count=1,
+        abort_share=u(0.55, 0.8),
+        abort_after_s=u(1.0, 2.0),
+        abort_withdraw_m=u(0.03, 0.06),
+        abort_wait_s=u(1.0, 2.0),
+    )
+
+
+def sample_toucher(rng: np.random.Generator, role: Role) -> HumanParams:
+    """The ``toucher`` person (seed 004 Fig. 9, t = 3-14 s): touches before it grasps.
+
+    As receiver, once its hand is at the object it pokes it from one side,
+    the other, and brushes it (3-5 touches of 0.3-0.6 s on the object, 2.4-7 s in all), then
+    grasps and takes it as the nominal person does.
+    """
+    p = sample_nominal(rng, role)
+    u = rng.uniform
+    return dataclasses.replace(
+        p,
+        touch_count=int(rng.integers(3, 6)),
+        touch_dwell_s=u(0.3, 0.6),
+        touch_move_s=u(0.25, 0.4),
+        touch_press_m=u(0.005, 0.015),
+    )
+
+
+register_profile(
+    "abort",
+    sample_abort,
+    description="a receiver that shares the load, lets go and backs off, then takes it "
+    "(seed 004 Fig. 9)",
+)
+
+register_profile(
+    "toucher",
+    sample_toucher,
+    description="a receiver that pokes and brushes the object before it grasps (seed 004 Fig. 9)",
 )

@@ -106,7 +106,7 @@ def _assert_same(got: ContactState, ref: ContactState) -> None:
     assert type(got.object_on_environment) is bool and type(got.parties_collide) is bool
     assert got.object_on_environment == ref.object_on_environment
     assert got.parties_collide == ref.parties_collide
-    for name in ("wrench_on_object", "pad_normal_N", "pad_tangential_N"):
+    for name in ("wrench_on_object", "pad_normal_N", "pad_tangential_N", "pad_wrench"):
         a, b = getattr(got, name), getattr(ref, name)
         assert list(a) == list(b), name
         for party in a:
@@ -258,7 +258,10 @@ def test_kernel_matches_reference_on_random_contacts():
         beyond[:nefc] = d.efc_force
         out = np.zeros_like(fast._out)
         fields = (c.geom, c.frame, c.pos, c.dim, c.efc_address)
-        contacts._classify(beyond[:nefc], fields, d.xipos, fast._table, out, fast._at)
+        pose = (d.geom_xpos, d.geom_xmat)
+        contacts._classify(
+            beyond[:nefc], fields, d.xipos, pose, fast._table, fast._axes_vec, out, fast._at
+        )
         np.testing.assert_array_equal(
             out[:12], np.r_[want.wrench_on_object["a"], want.wrench_on_object["b"]]
         )
@@ -493,3 +496,121 @@ def test_malformed_parties_raise_config_error(parties, match):
     m, _ = _scene(mujoco.mjtCone.mjCONE_ELLIPTIC)
     with pytest.raises(ConfigError, match=match):
         ContactMonitor(m, m.body("box").id, parties)
+
+
+# -- the pad wrench in the pad's frame ----------------------------------------
+
+# Pad frame of the test pad: inward normal -z (it presses down), t1 = x, t2 = n x t1 = -y.
+_DOWN_AXES = ((0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0, -1.0, 0.0),)
+
+
+def _pressed_pad(support: str):
+    """A free 2 x 2 cm pad (condim 4) resting on a floor plane or on a fixed sphere, no gravity."""
+    s = mujoco.MjSpec()
+    s.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    s.option.impratio = 10
+    s.option.gravity = [0.0, 0.0, 0.0]
+    s.option.noslip_iterations = 20  # static friction without the soft contacts' creep
+    fr = [1.0, 0.02, 0.0001]  # torsional friction 0.02 m: up to 0.2 N m at 10 N
+    if support == "plane":
+        s.worldbody.add_geom(
+            name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.1], friction=fr, condim=4
+        )
+        z = 0.004
+    else:  # one contact at the pad's centre: only torsional friction resists a twist
+        s.worldbody.add_geom(
+            name="bump", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.05, 0, 0], friction=fr, condim=4
+        )
+        z = 0.054
+    pad = s.worldbody.add_body(name="pad", pos=[0, 0, z])
+    pad.add_freejoint()
+    pad.add_geom(
+        name="pad",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.01, 0.01, 0.004],
+        mass=0.01,
+        friction=fr,
+        condim=4,
+    )
+    m = s.compile()
+    return m, mujoco.MjData(m)
+
+
+@pytest.mark.parametrize("compiled", [False, pytest.param(True, marks=needs_numba)])
+@pytest.mark.parametrize(
+    ("support", "f_world", "tau_world"),
+    [
+        ("plane", (0.0, 0.0, -10.0), (0.0, 0.0, -0.05)),  # pressed by 10 N, twisted +0.05 N m
+        ("plane", (2.0, -1.0, -10.0), (0.0, 0.0, 0.08)),  # and pushed sideways; twist -0.08
+        ("sphere", (0.0, 0.0, -10.0), (0.0, 0.0, -0.05)),  # condim-4 torsional friction alone
+    ],
+)
+def test_a_pressed_twisted_pad_reads_the_wrench_it_transmits(support, f_world, tau_world, compiled):
+    """At rest the pad passes the applied wrench to its support: ``[f; tau]`` in the pad frame.
+
+    Signs: the pad frame's ``n`` is the inward normal (here world -z), so a
+    push of 10 N down reads ``f_n = +10`` and a twist of 0.05 N m about -z
+    reads ``tau_n = +0.05``. Tolerance 1 % of the load (soft contacts settle).
+    """
+    m, d = _pressed_pad(support)
+    pad = m.geom("pad").id
+    mon = ContactMonitor(
+        m,
+        m.body("pad").id,  # any body: only the pad reading matters
+        [PartyGeoms("hand", frozenset({pad}), (pad,), _DOWN_AXES)],
+        compiled=compiled,
+    )
+    d.xfrc_applied[m.body("pad").id] = [*f_world, *tau_world]
+    for _ in range(3000):
+        mujoco.mj_step(m, d)
+    assert np.linalg.norm(d.qacc) < 1e-3 and np.linalg.norm(d.qvel) < 1e-3  # at rest
+    if support == "sphere":
+        assert d.ncon == 1
+    got = mon.update(d).pad_wrench["hand"]
+    assert got.shape == (1, 6)
+    # rows n, t1, t2 of the pad's frame in the world now
+    axes = (d.geom_xmat[pad].reshape(3, 3) @ np.array(_DOWN_AXES[0]).reshape(3, 3).T).T
+    want = np.r_[axes @ f_world, axes @ tau_world]
+    np.testing.assert_allclose(got[0, :3], want[:3], atol=0.1)  # 1 % of 10 N
+    np.testing.assert_allclose(got[0, 3:], want[3:], atol=5e-4)  # 1 % of 0.05 N m
+    assert got[0, 0] == pytest.approx(10.0, rel=0.01)
+    assert got[0, 3] == pytest.approx(-tau_world[2], rel=0.01)
+    # f_n agrees with the existing per-pad normal force reading
+    assert got[0, 0] == pytest.approx(mon.update(d).pad_normal_N["hand"][0], rel=0.01)
+
+
+def test_pad_axes_must_be_one_right_handed_frame_per_pad():
+    left_handed = ((0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0),)
+    for axes in (left_handed, ((1.0, 0.0, 0.0),), (_DOWN_AXES[0], _DOWN_AXES[0])):
+        with pytest.raises(ConfigError, match="pad_axes"):
+            PartyGeoms("a", frozenset({0}), (0,), axes).axes()
+
+
+def test_scene_pads_face_each_other_and_read_the_grasp():
+    """A held bottle: each robot pad's n faces the other pad; f_n, |f_t| match the old reading."""
+    world = build_world(ScenarioConfig())
+    sc = world.scene
+    m, d = sc.model, sc.data
+    pads = sc.bodies["robot"].pad_geoms
+    axes = next(p for p in sc.contacts.parties if p.name == "robot").axes()
+    for i, g in enumerate(pads):
+        n_world = d.geom_xmat[g].reshape(3, 3) @ axes[i, :3]
+        to_other = d.geom_xpos[pads[1 - i]] - d.geom_xpos[g]
+        assert n_world @ to_other == pytest.approx(np.linalg.norm(to_other), rel=1e-9)
+    robot = sc.bodies["robot"]
+    p_r, q_r = robot.arm.tcp_pose()
+    ff = np.array([0.0, 0.0, sc.object_spec.mass_kg * 9.81, 0.0, 0.0, 0.0])
+    hold = Command(p_r, q_r, stiffness=np.array([600.0] * 3 + [30.0] * 3), wrench_ff=ff)
+    hold.grip_force_N = 25.0
+    for _ in range(300):
+        mujoco.mj_step1(m, d)
+        robot.apply(hold)
+        mujoco.mj_step2(m, d)
+    st = sc.contacts.update(d)
+    assert st.touching["robot"]
+    w = st.pad_wrench["robot"]
+    assert np.all(w[:, 0] > 1.0)  # both pads press (the object is held)
+    np.testing.assert_allclose(w[:, 0], st.pad_normal_N["robot"], rtol=1e-3)
+    np.testing.assert_allclose(
+        np.hypot(w[:, 1], w[:, 2]), st.pad_tangential_N["robot"], rtol=1e-3, atol=1e-3
+    )

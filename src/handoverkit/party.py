@@ -86,6 +86,19 @@ class Observation:
         finger_normal_N: per-finger normal force, ``(n_fingers,)``, N.
         finger_tangential_N: per-finger tangential force magnitude,
             ``(n_fingers,)``, N.
+        finger_wrench: per-finger 6-D contact wrench of a tactile fingertip
+            (seed 004 II-A), ``(n_fingers, 6)``: ``[f_n, f_t1, f_t2, tau_n,
+            tau_1, tau_2]``, N and N m, in that pad's frame ``(n, t1, t2)``
+            (right-handed, ``n`` the pad's inward normal, toward the opposite
+            finger; for a parallel hand ``t1`` is the hand's x axis and ``t2 =
+            n x t1``, so ``t2`` is the approach axis on one finger and its
+            opposite on the other), about the pad's centre. It is the wrench
+            the fingertip exerts on what it touches: ``f_n > 0`` while pressing,
+            ``tau_n > 0`` when the finger twists what it holds positively about
+            ``n``. The limit-surface law takes ``f_n``, ``f_t = hypot(f_t1,
+            f_t2)`` and ``tau_n`` (``control.limit_surface``). Robots only
+            (``None`` for a person and before the first sample); the array is
+            shared by the observations until the next sample: do not write it.
         partner: latest tracked pose of the partner's hand, or ``None``.
         object: latest seen pose of the object (a marker or a vision
             system, with its own rate and latency), or ``None`` for parties
@@ -104,6 +117,7 @@ class Observation:
     gripper_width_m: float = float("nan")
     finger_normal_N: np.ndarray | None = None
     finger_tangential_N: np.ndarray | None = None
+    finger_wrench: np.ndarray | None = None
     partner: TrackedPose | None = None
     object: TrackedPose | None = None
     image: np.ndarray | None = None

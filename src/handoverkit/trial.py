@@ -25,6 +25,10 @@ topic                                     k     meaning
 ``/<role>/joint/position``                n_j   joint angles (robots)
 ``/<role>/joint/effort``                  n_j   commanded joint torques
 ``/<role>/grip/force_cmd``                1     commanded grip force, N
+``/<role>/grip/force_accepted``           1     the command the gripper holds
+                                                (50 Hz, robots), N
+``/<role>/finger/wrench``                 6 n   tactile pad wrenches, pad
+                                                frames (robots), N and N m
 ``/<role>/grip/force``                    1     sensed grip (mean pad normal), N
 ``/<role>/grip/width``                    1     hand opening, m
 ``/<role>/cmd/pose``                      7     commanded target pose

@@ -56,9 +56,16 @@ class GripperParams:
     Attributes:
         touch_force_N: light contact force a finger may press with while the
             other finger is still travelling, N (``F_touch``).
+        command_rate_hz: rate at which the gripper accepts a new grip-force
+            command, Hz: the robot body samples the commanded force every
+            ``1 / command_rate_hz`` and holds it in between, while the finger
+            force law itself runs every control tick. Default 50 Hz, the
+            WSG-50 of seed 004 IV ("the gripper accepts velocity commands at
+            50 Hz"); at least the control rate (1 kHz) means no hold.
     """
 
     touch_force_N: float = 1.0  # N
+    command_rate_hz: float = 50.0  # Hz
 
     def __post_init__(self) -> None:
         v = self.touch_force_N
@@ -68,6 +75,13 @@ class GripperParams:
             or not (math.isfinite(v) and v >= 0)
         ):
             raise ConfigError(f"GripperParams.touch_force_N: expected a number >= 0 N, got {v!r}")
+        r = self.command_rate_hz
+        if (
+            isinstance(r, bool)
+            or not isinstance(r, int | float)
+            or not (math.isfinite(r) and r > 0)
+        ):
+            raise ConfigError(f"GripperParams.command_rate_hz: expected a number > 0 Hz, got {r!r}")
 
 
 class GripperController:

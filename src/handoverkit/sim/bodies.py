@@ -22,6 +22,7 @@ body          sensor                                 preset (``SensorsConfig``)
 ============  =====================================  ==========================
 robot         wrist F/T (sensor frame, raw)          ``ft``: 1 kHz, 1 ms
 robot         finger pads: normal, tangential force  ``finger``: 500 Hz, 2 ms
+robot         tactile fingertips: 6-D pad wrench     ``tactile``: 500 Hz, 2 ms
 robot         tracker of the partner's hand          ``tracker``: 120 Hz, 10 ms
 person        fingertips: normal, tangential force   ``touch``: 500 Hz, 60 ms
 person        sight of the partner's hand            ``vision``: 60 Hz, 100 ms
@@ -30,11 +31,25 @@ person        sight of the object                    ``vision``: 60 Hz, 100 ms
 
 Proprioception (a robot's joint encoders and kinematics, a person's sense of
 its own hand) is exact and immediate. Pads register every contact, not only
-the object's (:class:`~handoverkit.sim.contacts.ContactMonitor`).
+the object's (:class:`~handoverkit.sim.contacts.ContactMonitor`). A robot's
+tactile fingertips (seed 004 II-A, SUNTouch) deliver
+:attr:`~handoverkit.party.Observation.finger_wrench`, recorded on
+``/<role>/finger/wrench`` (``6 n_fingers`` columns, finger after finger); their
+noise is drawn from a child of the trial's generator (``Generator.spawn``),
+so they leave the other sensors' streams as they were.
+
+A robot's gripper accepts a new grip-force command at
+``GripperParams.command_rate_hz`` (50 Hz, the WSG-50 of seed 004 IV): the
+body samples ``Command.grip_force_N`` on the first tick and every ``1 /
+rate`` after, and holds it in between, while the finger force law
+(:class:`~handoverkit.control.gripper.GripperController`) runs every tick on
+the held value. The held value is recorded on ``/<role>/grip/force_accepted``
+beside the party's ``grip/force_cmd``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Protocol
 
@@ -48,7 +63,7 @@ from handoverkit.human.hand import HumanHandParams
 from handoverkit.party import Command, Observation, TrackedPose
 from handoverkit.sim.arm import Arm, ArmState
 from handoverkit.sim.human_hand import HumanHand
-from handoverkit.sim.sensors import SampledSensor, SensorsConfig
+from handoverkit.sim.sensors import SampledSensor, SensorParams, SensorsConfig
 
 __all__ = ["Body", "HumanBody", "RobotBody"]
 
@@ -121,6 +136,16 @@ def _common_values(obs: Observation, cmd: Command, step_us: float, v: list[float
     v.append(step_us)
 
 
+def _per_pad(params: SensorParams, n_pads: int) -> SensorParams:
+    """``params`` with its 6-channel figures repeated for each of ``n_pads`` wrenches."""
+    changes: dict[str, Any] = {}
+    for name in ("noise_std", "bias", "bias_std", "drift_per_s"):
+        v = np.asarray(getattr(params, name), dtype=float)
+        if v.ndim == 1 and v.shape[0] == 6:
+            changes[name] = tuple(np.tile(v, n_pads).tolist())
+    return dataclasses.replace(params, **changes)
+
+
 class RobotBody:
     """A torque-controlled arm with a parallel hand and a wrist F/T sensor.
 
@@ -132,6 +157,8 @@ class RobotBody:
         gripper: the gripper force law of this hand.
         root_body: MuJoCo id of the arm's base body.
         pad_geoms: the hand's pad geom ids.
+        grip_command_rate_hz: rate at which the gripper accepts a new grip
+            force, Hz (``GripperParams.command_rate_hz``; the module docstring).
     """
 
     kind = "robot"
@@ -145,6 +172,7 @@ class RobotBody:
         gripper: GripperController,
         root_body: int,
         pad_geoms: tuple[int, ...],
+        grip_command_rate_hz: float = 50.0,
     ) -> None:
         self.name = name
         self.arm = arm
@@ -158,16 +186,29 @@ class RobotBody:
         self._state_fresh = False
         self._poses = _PoseCache()
         self._ft_absent = [0.0] + [math.nan] * 6
+        self._wrench_absent = [0.0] + [math.nan] * (6 * len(pad_geoms))
+        # The gripper's command hold: a new grip force every grip_period ticks.
+        self.grip_period = max(1, round(1.0 / (float(grip_command_rate_hz) * gripper.dt_s)))
+        self.grip_force_held_N = 0.0
+        self._grip_tick = 0
+        self._wrench_sample: np.ndarray | None = None
+        self._wrench: np.ndarray | None = None
+        self._wrench_row: list[float] = self._wrench_absent
 
     def make_sensors(self, config: SensorsConfig, rng: np.random.Generator) -> None:
         """Draw this body's sensors (biases, noise streams) from ``rng``."""
         self.ft = SampledSensor(config.ft, 6, rng)
         self.fingers = SampledSensor(config.finger, 2 * len(self.pad_geoms), rng)
         self.tracker = SampledSensor(config.tracker, 7, rng, noise_mask=_POSE_NOISE_MASK)
+        k = len(self.pad_geoms)
+        (own,) = rng.spawn(1)  # a child stream: the draws above stay as they were
+        self.tactile = SampledSensor(_per_pad(config.tactile, k), 6 * k, own)
+        self._wrench_sample, self._wrench, self._wrench_row = None, None, self._wrench_absent
+        self.grip_force_held_N, self._grip_tick = 0.0, 0
 
     def sensors(self) -> tuple[SampledSensor, ...]:
         """Every sensor of the body."""
-        return (self.ft, self.fingers, self.tracker)
+        return (self.ft, self.fingers, self.tracker, self.tactile)
 
     def hand_pose(self) -> np.ndarray:
         """True TCP pose ``[p; q]`` ``(7,)`` (what a partner's sensors observe)."""
@@ -180,6 +221,8 @@ class RobotBody:
         if self.fingers.due(t):
             n, s = contacts.pad_normal_N[self.name], contacts.pad_tangential_N[self.name]
             self.fingers.push(t, np.concatenate((n, s)))
+        if self.tactile.due(t):
+            self.tactile.push(t, contacts.pad_wrench[self.name].ravel())
         if self.tracker.due(t):
             self.tracker.push(t, partner.hand_pose())
 
@@ -191,6 +234,11 @@ class RobotBody:
         w, _ = self.ft.read(t)
         fingers, _ = self.fingers.read(t)
         tracked, stamp = self.tracker.read(t)
+        tactile, _ = self.tactile.read(t)
+        if tactile is not self._wrench_sample:  # a new sample: one array, shared until the next
+            self._wrench_sample = tactile
+            self._wrench = None if tactile is None else tactile.reshape(-1, 6).copy()
+            self._wrench_row = self._wrench_absent if tactile is None else [1.0, *tactile.tolist()]
         k = len(self.pad_geoms)
         return Observation(
             t_s=t,
@@ -203,12 +251,17 @@ class RobotBody:
             gripper_width_m=s.width,
             finger_normal_N=None if fingers is None else fingers[:k].copy(),
             finger_tangential_N=None if fingers is None else fingers[k:].copy(),
+            finger_wrench=self._wrench,
             partner=self._poses.get("tracker", tracked, stamp),
             cues=cues,
         )
 
     def apply(self, cmd: Command) -> None:
-        """Impedance law and gripper law -> actuator controls (joint torques in :attr:`tau`)."""
+        """Impedance law and gripper law -> actuator controls (joint torques in :attr:`tau`).
+
+        The grip force is taken from ``cmd`` only every :attr:`grip_period`
+        ticks (the gripper's command rate) and held in between.
+        """
         arm = self.arm
         # Pose, twist, J, M, bias, q, dq, fingers: one buffer, one call; read by
         # observe() earlier this tick when the party decided (the state of one
@@ -219,29 +272,46 @@ class RobotBody:
             s.J, s.twist_tcp, s.p_world_tcp, s.q_world_tcp, cmd, s.bias, s.M, s.q, s.dq
         )
         self.tau = arm.set_torque(tau)
-        grip = self.gripper.step(s.width, s.finger_q, s.finger_dq, cmd.grip_force_N)
+        if self._grip_tick == 0:
+            self.grip_force_held_N = cmd.grip_force_N
+        self._grip_tick = self._grip_tick + 1 if self._grip_tick + 1 < self.grip_period else 0
+        grip = self.gripper.step(s.width, s.finger_q, s.finger_dq, self.grip_force_held_N)
         arm.set_finger_forces(grip)
 
     def columns(self) -> list[tuple[str, int]]:
         """Columns recorded every tick, relative to the role's prefix."""
         n = self.arm.n_joints
-        return [*_COMMON_COLUMNS, ("joint/position", n), ("joint/effort", n)]
+        return [
+            *_COMMON_COLUMNS,
+            ("joint/position", n),
+            ("joint/effort", n),
+            ("grip/force_accepted", 1),
+        ]
 
     def sparse_columns(self) -> list[tuple[str, int]]:
         """Columns recorded from their first delivered sample on."""
-        return [("ft/wrench", 6)]
+        return [("ft/wrench", 6), ("finger/wrench", 6 * len(self.pad_geoms))]
 
     def values(self, obs: Observation, cmd: Command, step_us: float, out: list[float]) -> None:
         """Append this tick's values in :meth:`columns` then :meth:`sparse_columns` order."""
         _common_values(obs, cmd, step_us, out)
         out += self.arm.q().tolist()
         out += self.tau.tolist()
+        out.append(self.grip_force_held_N)
         w = obs.wrench_ft
         if w is None:
             out += self._ft_absent
         else:
             out.append(1.0)  # the sparse topic's presence column
             out += w.tolist()
+        fw = obs.finger_wrench
+        if fw is self._wrench:  # the last observe()'s sample: its row is built
+            out += self._wrench_row  # presence column, then the tactile sample
+        elif fw is None:
+            out += self._wrench_absent
+        else:
+            out.append(1.0)
+            out += fw.ravel().tolist()
 
 
 class HumanBody:

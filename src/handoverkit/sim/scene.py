@@ -38,7 +38,12 @@ from handoverkit.human.hand import Q_WORLD_HUMAN_HAND, HumanHandParams
 from handoverkit.objects import ObjectSpec
 from handoverkit.sim.arm import Arm
 from handoverkit.sim.bodies import HumanBody, RobotBody, body_root
-from handoverkit.sim.contacts import ContactMonitor, PartyGeoms, subtree_geoms
+from handoverkit.sim.contacts import (
+    ContactMonitor,
+    PartyGeoms,
+    facing_pad_axes,
+    subtree_geoms,
+)
 from handoverkit.sim.human_hand import HumanHand, add_human_hand
 from handoverkit.sim.objects import ObjectHandles, add_object
 from handoverkit.sim.panda import add_panda, apply_physics_options
@@ -310,6 +315,7 @@ def build_scene(scene: SceneSpec) -> Scene:
                 GripperController(b.hand, dt_s=dt, touch_force_N=b.gripper.touch_force_N),
                 body_root(model, rh.body_names[0]),
                 pads,
+                grip_command_rate_hz=b.gripper.command_rate_hz,
             )
         else:
             hh = human_handles[b.name]
@@ -324,7 +330,12 @@ def build_scene(scene: SceneSpec) -> Scene:
         model,
         object_body,
         tuple(
-            PartyGeoms(name, subtree_geoms(model, body.root_body), body.pad_geoms)
+            PartyGeoms(
+                name,
+                subtree_geoms(model, body.root_body),
+                body.pad_geoms,
+                facing_pad_axes(model, data, body.pad_geoms),
+            )
             for name, body in bodies.items()
         ),
     )

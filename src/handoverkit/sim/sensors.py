@@ -12,6 +12,11 @@ Default figures (cited per sensor in :data:`SENSOR_PRESETS`):
   (1-sigma, issue 3 and the ATI Gamma SI-65-5 resolution of 1/80 N, 1/2000 N m),
   about 1 ms of transport latency over EtherCAT/Net F/T.
 * finger forces (tactile pads): 500 Hz, 0.1 N noise, 2 ms latency.
+* tactile fingertips, the 6-D contact wrench per pad (seed 004 II-A and IV:
+  SUNTouch sensors at 500 Hz): 500 Hz and 2 ms as the pads; the noise and
+  bias figures are stated, not from a datasheet (the seed gives none):
+  0.05 N and 0.2 mN m white noise, a per-trial bias of 0.1 N and 1 mN m
+  (1-sigma), the order of an optical fingertip after taring.
 * a person's touch (the simulated human's fingertips): 500 Hz, 0.1 N, 60 ms:
   grip-force responses to a load change start 60-80 ms after it (Johansson
   and Westling 1984, *Exp. Brain Res.* 56; Cole and Abbs 1988, *J.
@@ -94,6 +99,14 @@ SENSOR_PRESETS: dict[str, SensorParams] = {
     ),
     # Tactile finger pads (issue 3 §5: finger forces at 500 Hz).
     "finger": SensorParams(rate_hz=500.0, latency_s=0.002, noise_std=0.1),
+    # Tactile fingertips, [f_n, f_t1, f_t2, tau_n, tau_1, tau_2] per pad (seed 004
+    # II-A, IV: SUNTouch at 500 Hz); noise and bias stated (module docstring).
+    "tactile": SensorParams(
+        rate_hz=500.0,
+        latency_s=0.002,
+        noise_std=(0.05, 0.05, 0.05, 2e-4, 2e-4, 2e-4),
+        bias_std=(0.1, 0.1, 0.1, 1e-3, 1e-3, 1e-3),
+    ),
     # A person's fingertips: the grip responds 60-80 ms after a load change
     # (Johansson and Westling 1984; Cole and Abbs 1988): 60 ms, the fast end.
     "touch": SensorParams(rate_hz=500.0, latency_s=0.060, noise_std=0.1),
@@ -218,6 +231,9 @@ class SensorsConfig:
     Attributes:
         ft: a robot's wrist force/torque sensor.
         finger: a robot's finger pads (force per pad).
+        tactile: a robot's tactile fingertips (6-D wrench per pad); a scalar
+            or 6-channel ``noise_std``/``bias``/``bias_std``/``drift_per_s``
+            applies to every pad alike.
         touch: a simulated person's fingertips (their sense of touch).
         tracker: a robot's tracker of its partner's hand.
         vision: a simulated person's sight of its partner's hand and the object.
@@ -225,6 +241,7 @@ class SensorsConfig:
 
     ft: SensorParams = SENSOR_PRESETS["ft"]
     finger: SensorParams = SENSOR_PRESETS["finger"]
+    tactile: SensorParams = SENSOR_PRESETS["tactile"]
     touch: SensorParams = SENSOR_PRESETS["touch"]
     tracker: SensorParams = SENSOR_PRESETS["tracker"]
     vision: SensorParams = SENSOR_PRESETS["vision"]

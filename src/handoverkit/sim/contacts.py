@@ -251,18 +251,14 @@ def _classify(
             k = k1 if side == 0 else k2
             if k < 0:
                 continue
-            if side == 0:  # the force on geom1 is the opposite
-                out[pn + k] += abs(fn)
-                out[pf + 3 * k] -= tx
-                out[pf + 3 * k + 1] -= ty
-                out[pf + 3 * k + 2] -= tz
-                sp = 1.0  # the pad (geom1) exerts the force on geom2
-            else:
-                out[pn + k] += abs(fn)
-                out[pf + 3 * k] += tx
-                out[pf + 3 * k + 1] += ty
-                out[pf + 3 * k + 2] += tz
-                sp = -1.0
+            # The force on geom1 is the opposite of the one on geom2; the pad
+            # exerts the contact force on the other geom (sp).
+            sf = -1.0 if side == 0 else 1.0
+            sp = -sf
+            out[pn + k] += abs(fn)
+            out[pf + 3 * k] += sf * tx
+            out[pf + 3 * k + 1] += sf * ty
+            out[pf + 3 * k + 2] += sf * tz
             g = table[opg + k]
             rx = px - geom_xpos[g, 0]
             ry = py - geom_xpos[g, 1]

@@ -22,6 +22,17 @@ mode. Those rows time each call alone (``perf_counter_ns``, its own cost of
 some 0.1 us included) and give the median and the p99 over the stream, the
 lowest of ``--rounds`` passes. The law has no compiled kernel (plain floats
 in both columns), so its two columns differ only by noise.
+
+    python benchmarks/bench_components.py --dmp
+
+runs only the rows of seed 001's ``dmp-policy`` controller (no MuJoCo world),
+on the packaged policy's giver arm, stepped at 1 kHz from "go" for 2 s:
+``CartesianDMP.step`` (kernel or float reference), its ``twist``, the
+stiffness of both LWR profiles at ``t / tau`` (one kernel call, or
+``lwr_value`` twice), ``lwr_value`` alone (no kernel: the same in both
+columns), and ``DMPPolicyController.step`` on synthetic observations (the
+clock and the "go" cue are all it reads). Timed per call as the grasp-force
+rows are. These rows are also part of the full run.
 """
 
 from __future__ import annotations
@@ -51,24 +62,31 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--grasp", action="store_true", help="only the grasp-force rows")
+    ap.add_argument("--dmp", action="store_true", help="only the dmp-policy controller's rows")
     ap.add_argument("--rounds", type=int, default=5, help="passes per grasp-force row")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        print(json.dumps(_grasp_rows(args.rounds) if args.grasp else _measure(args.rounds)))
+        if args.grasp or args.dmp:
+            rows = _grasp_rows(args.rounds) if args.grasp else {}
+            rows.update(_dmp_rows(args.rounds) if args.dmp else {})
+        else:
+            rows = _measure(args.rounds)
+        print(json.dumps(rows))
         return
     columns = {}
     for label, flag in (("numpy", "0"), ("compiled", "1")):
         env = dict(os.environ, HANDOVERKIT_JIT=flag)
         cmd = [sys.executable, __file__, "--child", f"--rounds={args.rounds}"]
         cmd += ["--grasp"] if args.grasp else []
+        cmd += ["--dmp"] if args.dmp else []
         out = subprocess.run(cmd, env=env, check=True, capture_output=True).stdout
         columns[label] = json.loads(out.decode().strip().splitlines()[-1])
     print(f"{'us per call (median unless named)':44s} {'numpy':>9s} {'compiled':>9s}")
     for name, ref in columns["numpy"].items():
         fast = columns["compiled"][name]
         print(f"{name:44s} {ref:9.1f} {fast:9.1f}")
-    if args.grasp:
+    if args.grasp or args.dmp:
         return
     loop = "world loop per tick, threshold controller"
     ratios = [columns[c][loop] / columns[c]["physics mj_step"] for c in ("numpy", "compiled")]
@@ -115,6 +133,7 @@ def _measure(grasp_rounds: int = 5) -> dict[str, float]:
     }
     out = {name: _median_us(fn) for name, fn in rows.items()}
     out.update(_grasp_rows(grasp_rounds))
+    out.update(_dmp_rows(grasp_rounds))
     out["world loop per tick, threshold controller"] = _loop_us(None)
     out["world loop per tick, constant command"] = _loop_us(_Constant)
     return out
@@ -179,6 +198,112 @@ def _grasp_rows(rounds: int = 5) -> dict[str, float]:
         out[name] = min(statistics.median(r) for r in runs)
         out[f"{name}, p99"] = min(r[int(0.99 * (len(r) - 1))] for r in runs)
     return out
+
+
+def _dmp_rows(rounds: int = 5, n: int = 2000) -> dict[str, float]:
+    """Median per call of the ``dmp-policy`` controller's per-tick parts, us (module docstring).
+
+    Each figure is the lowest median of ``rounds`` passes over ``n`` ticks of
+    1 ms from "go" (the passes least disturbed by other processes).
+    """
+    import numpy as np
+
+    from handoverkit import jit
+    from handoverkit.controllers import ControllerContext
+    from handoverkit.controllers.dmp_policy import DMPPolicyController, default_policy
+    from handoverkit.hands import get_hand
+    from handoverkit.motion.dmp import CartesianDMP
+    from handoverkit.motion.lwr import StiffnessEvaluator, lwr_value
+    from handoverkit.objects import get_object
+    from handoverkit.party import Observation, Role
+    from handoverkit.scenario import DualArmConfig
+
+    jit.warm_up()
+    policy = default_policy()
+    arm_cfg = DualArmConfig().right  # the giver
+    ctx = ControllerContext(
+        role=Role.GIVER,
+        object=get_object("hammer"),
+        hand=get_hand(arm_cfg.hand),
+        dt_s=0.001,
+        start_pos=np.asarray(arm_cfg.start_pos, dtype=float),
+        start_quat=np.asarray(arm_cfg.start_quat, dtype=float),
+        retract_pos=np.asarray(arm_cfg.retract_pos, dtype=float),
+    )
+    arm = policy.giver
+    dmp = CartesianDMP(arm.dmp, speed=policy.s_f)
+    stiffness = StiffnessEvaluator(arm.stiffness)
+    ctrl = DMPPolicyController(ctx, policy)
+    xs = (np.arange(n) * 0.001 / dmp.tau_s).tolist()
+    k_out = np.empty(6)
+    t_go = 0.1
+    obs = [
+        Observation(
+            t_s=t_go + k * 0.001,
+            p_world_ee=ctx.start_pos.copy(),
+            q_world_ee=ctx.start_quat.copy(),
+            twist_world_ee=np.zeros(6),
+            cues=("go",) if k == 0 else (),
+        )
+        for k in range(n + 1)
+    ]
+    clock = time.perf_counter_ns
+
+    def dmp_step() -> list[float]:
+        dmp.reset()
+        out = []
+        for _ in range(n):
+            t0 = clock()
+            dmp.step(0.001)
+            out.append((clock() - t0) * 1e-3)
+        return out
+
+    def dmp_twist() -> list[float]:
+        out = []
+        for _ in range(n):
+            t0 = clock()
+            dmp.twist  # noqa: B018 - the property is what is timed
+            out.append((clock() - t0) * 1e-3)
+        return out
+
+    def stiffness_pair() -> list[float]:
+        out = []
+        for x in xs:
+            t0 = clock()
+            stiffness.diagonal_into(x, k_out)
+            out.append((clock() - t0) * 1e-3)
+        return out
+
+    def lwr_one() -> list[float]:
+        out = []
+        model = arm.stiffness.k_p
+        for x in xs:
+            t0 = clock()
+            lwr_value(model, x)
+            out.append((clock() - t0) * 1e-3)
+        return out
+
+    def controller_step() -> list[float]:
+        ctrl.reset(obs[0])
+        ctrl.step(obs[0])  # "go": the DMP starts
+        out = []
+        for o in obs[1:]:
+            t0 = clock()
+            ctrl.step(o)
+            out.append((clock() - t0) * 1e-3)
+        return out
+
+    rows = {}
+    for name, fn in (
+        ("CartesianDMP.step, 1 ms", dmp_step),
+        ("  CartesianDMP.twist", dmp_twist),
+        ("StiffnessEvaluator.diagonal_into (K_p, K_o)", stiffness_pair),
+        ("  lwr_value, one profile (no kernel)", lwr_one),
+        ("DMPPolicyController.step, moving", controller_step),
+    ):
+        fn()  # warm caches and branches
+        rows[name] = min(statistics.median(fn()) for _ in range(rounds))
+    return rows
 
 
 class _Constant:

@@ -15,8 +15,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from handoverkit import jit
 from handoverkit.errors import ConfigError, InputError
 from handoverkit.motion.dmp import (
+    MAX_STEP_FACTOR,
     N_BASIS,
     CartesianDMP,
     CartesianDMPParams,
@@ -49,6 +51,9 @@ AXIS = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
 # measured 0.70 mm and 0.52 deg for ours, 0.81 mm and 0.98 deg for movement_primitives.
 POS_TOL = 1.5e-3  # m
 ORI_TOL = math.radians(1.0)  # rad
+
+needs_numba = pytest.mark.skipif(not jit.ENABLED, reason=jit.REASON)
+COMPILED = [False, pytest.param(True, marks=needs_numba)]
 
 
 def demonstration(n: int = 1501, t_s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -275,10 +280,14 @@ def test_any_dt_is_stable_and_close(params: CartesianDMPParams) -> None:
 # --------------------------------------------------------------------------- reference
 
 
-def test_stepper_matches_the_reference_functions(params: CartesianDMPParams) -> None:
-    """CartesianDMP's float arithmetic is step_position_dmp + step_quaternion_dmp."""
+@pytest.mark.parametrize("compiled", COMPILED)
+def test_stepper_matches_the_reference_functions(
+    params: CartesianDMPParams, compiled: bool
+) -> None:
+    """CartesianDMP's float arithmetic (both paths) is step_position_dmp + step_quaternion_dmp."""
     rng = np.random.default_rng(3)
-    dmp = CartesianDMP(params, speed=1.3)
+    dmp = CartesianDMP(params, speed=1.3, compiled=compiled)
+    assert dmp.compiled is compiled
     q = quat_mul(quat_from_axis_angle(rng.uniform(-1, 1, 3)), params.orientation.q_start)
     dmp.reset(np.concatenate([params.position.p_start + 0.05, q]), rng.uniform(-1, 1, 6))
     ps, qs = dmp.position_state(), dmp.orientation_state()
@@ -301,6 +310,121 @@ def test_stepper_matches_the_reference_functions(params: CartesianDMPParams) -> 
     _, q_ref = rollout_quaternion_dmp(params.orientation, DT, 0.3)
     _, y = rollout_cartesian_dmp(params, DT, 0.3)
     np.testing.assert_allclose(y, np.hstack([p_ref, q_ref]), atol=1e-12)
+
+
+def _pair(params: CartesianDMPParams, speed: float = 1.0) -> tuple[CartesianDMP, CartesianDMP]:
+    """The same run on the kernel and on the float reference."""
+    fast = CartesianDMP(params, speed=speed, compiled=True)
+    ref = CartesianDMP(params, speed=speed, compiled=False)
+    assert fast.compiled and not ref.compiled
+    return fast, ref
+
+
+def _assert_same_state(fast: CartesianDMP, ref: CartesianDMP) -> None:
+    np.testing.assert_allclose(fast.pose, ref.pose, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.twist, ref.twist, rtol=0, atol=1e-10)
+    assert fast.phase == pytest.approx(ref.phase, rel=1e-12)
+    assert fast.time_s == pytest.approx(ref.time_s, rel=1e-12)
+    assert type(fast.phase) is float and type(fast.time_s) is float
+    for a, b in ((fast.position_state(), ref.position_state()),
+                 (fast.orientation_state(), ref.orientation_state())):  # fmt: skip
+        for name in ("p", "z", "q", "eta", "goal"):
+            if hasattr(a, name):
+                np.testing.assert_allclose(getattr(a, name), getattr(b, name), atol=1e-11)
+
+
+@needs_numba
+def test_the_kernel_steps_as_the_float_reference(params: CartesianDMPParams) -> None:
+    """A whole run with random steps (many of them longer than h_max: inner steps), a
+    start away from the demonstration's with a twist, a goal change mid-run and a reset:
+    the kernel's pose, twist, phase, time and states are the reference's to round-off."""
+    rng = np.random.default_rng(4)
+    fast, ref = _pair(params, speed=1.3)
+    h_max = MAX_STEP_FACTOR * fast.tau_s / params.position.gains.alpha_z
+    steps = (DT, DT, DT, 0.004, 0.03, 0.5)
+    assert sum(dt > h_max for dt in steps) >= 2  # inner steps are exercised
+    q = quat_mul(quat_from_axis_angle(rng.uniform(-1, 1, 3)), params.orientation.q_start)
+    start, twist = np.concatenate([params.position.p_start + 0.05, q]), rng.uniform(-1, 1, 6)
+    for run_no in range(2):
+        for dmp in (fast, ref):
+            if run_no == 0:
+                dmp.reset(start, twist)
+            else:
+                dmp.reset()
+        _assert_same_state(fast, ref)
+        for i in range(1500):
+            if i == 600:
+                g = params.goal + np.r_[0.05, 0.0, -0.02, 0, 0, 0, 0]
+                g[3:] = -quat_normalize(g[3:] + np.array([0.0, 0.1, 0.0, 0.05]))  # as -q
+                fast.set_goal(g)
+                ref.set_goal(g)
+                np.testing.assert_array_equal(fast.goal, ref.goal)
+            dt = float(rng.choice(steps))
+            np.testing.assert_allclose(fast.step(dt), ref.step(dt), rtol=0, atol=1e-12)
+            if i % 50 == 0:
+                _assert_same_state(fast, ref)
+        _assert_same_state(fast, ref)
+    # the run went somewhere: it settled at the new goal, 5 cm from the demonstration's
+    e_p, e_o = pose_errors(fast.pose[None], fast.goal[None])
+    assert e_p[0] < 1e-4 and e_o[0] < 1e-4
+    assert np.linalg.norm(fast.pose[:3] - params.goal[:3]) > 0.05
+
+
+@needs_numba
+def test_the_kernel_takes_the_antipodal_log_as_the_reference(params: CartesianDMPParams) -> None:
+    """Started at -g, with g a quaternion whose products are exact, g * conj(q) is exactly
+    (-1, 0, 0, 0): without quat_log's (pi, 0, 0) there the step would be NaN; both paths
+    take it, turn about x, and go on alike."""
+    fast, ref = _pair(params)
+    g_q = np.array([math.copysign(1.0, params.goal[3]), 0.0, 0.0, 0.0])  # the goal's side
+    for dmp in (fast, ref):
+        dmp.reset(np.r_[params.goal[:3], -g_q])
+        dmp.set_goal(np.r_[params.goal[:3], g_q])
+    np.testing.assert_array_equal(fast.goal[3:], g_q)  # not flipped: the start is its antipode
+    fast.step(DT)
+    ref.step(DT)
+    _assert_same_state(fast, ref)
+    eta = fast.orientation_state().eta
+    assert np.all(np.isfinite(eta)) and eta[0] != 0.0 and eta[1] == eta[2] == 0.0
+    for _ in range(int(6 * T_DEMO / DT)):
+        np.testing.assert_allclose(fast.step(DT), ref.step(DT), rtol=0, atol=1e-12)
+    _assert_same_state(fast, ref)
+    _, e_o = pose_errors(fast.pose[None], fast.goal[None])
+    assert e_o[0] < 1e-3  # it turned the half turn to the goal
+
+
+@pytest.mark.parametrize("compiled", COMPILED)
+def test_step_into_writes_what_step_returns_and_twist_gives(
+    params: CartesianDMPParams, compiled: bool
+) -> None:
+    a = CartesianDMP(params, compiled=compiled)
+    b = CartesianDMP(params, compiled=compiled)
+    out = np.full(13, np.nan)
+    b.pose_twist_into(out)
+    np.testing.assert_array_equal(out, np.r_[a.pose, a.twist])
+    for dt in (DT, 0.03, 1):  # an int too
+        pose = a.step(dt)
+        b.step_into(dt, out)
+        np.testing.assert_array_equal(out, np.r_[pose, a.twist])
+    wide = np.zeros(26)
+    b.step_into(DT, wide[::2])  # a strided vector: not the kernel's type, the reference writes it
+    a.step(DT)
+    np.testing.assert_array_equal(wide[::2], np.r_[a.pose, a.twist])
+    out32 = np.zeros(13, dtype=np.float32)  # another dtype: the reference writes it
+    b.step_into(DT, out32)
+    a.step(DT)
+    np.testing.assert_allclose(out32, np.r_[a.pose, a.twist], rtol=1e-6, atol=1e-7)
+    assert b.time_s == a.time_s
+    # what step returns and pose/twist give are copies, never the stepper's buffers
+    pose = a.step(DT)
+    pose[:] = 0.0
+    a.pose[:] = 0.0
+    a.twist[:] = 0.0
+    assert np.all(a.pose[3:] != 0.0) and np.any(a.twist != 0.0)
+    with pytest.raises(InputError, match=r"shape \(13,\)"):
+        b.step_into(DT, np.zeros(7))
+    with pytest.raises(InputError, match="dt_s"):
+        b.step_into(0.0, out)
 
 
 def test_to_dict_from_dict_round_trip(params: CartesianDMPParams) -> None:

@@ -9,10 +9,12 @@ import time
 import numpy as np
 import pytest
 
+from handoverkit import jit
 from handoverkit.errors import ConfigError, InputError
 from handoverkit.motion.lwr import (
     N_BASIS_SEED001,
     LwrModel,
+    StiffnessEvaluator,
     StiffnessProfiles,
     fit_lwr,
     fit_stiffness_profiles,
@@ -25,6 +27,9 @@ from handoverkit.motion.lwr import (
 T_DEMO = 7.639  # s, the demonstrated giver's release time (seed 001 Table 1)
 T = np.linspace(0.0, T_DEMO, 400)
 T_DENSE = np.linspace(0.0, T_DEMO, 3001)  # between the fitted samples too
+
+needs_numba = pytest.mark.skipif(not jit.ENABLED, reason=jit.REASON)
+COMPILED = [False, pytest.param(True, marks=needs_numba)]
 
 
 def dip(t: np.ndarray) -> np.ndarray:
@@ -172,6 +177,45 @@ def test_stiffness_profiles_evaluate_both() -> None:
     profiles = fit_stiffness_profiles(T, np.full_like(T, 1000.0), np.full_like(T, 100.0))
     k_p, k_o = profiles.value(3.0)
     assert k_p == pytest.approx(1000.0) and k_o == pytest.approx(100.0)
+
+
+@pytest.mark.parametrize("compiled", COMPILED)
+def test_the_evaluator_writes_both_profiles_as_lwr_value_gives_them(compiled: bool) -> None:
+    """The stiffness diagonal [K_p x3, K_o x3] is lwr_value of each profile (to round-off),
+    inside and outside the domain, for profiles of different sizes, moved centres, and
+    centres so far away that every unnormalised weight underflows."""
+    k_p = fit_lwr(T, dip(T))
+    k_o = fit_lwr(T, 0.1 * dip(T) + 5.0 * T, n_basis=5, solver="local")
+    far = LwrModel(
+        centres=(1e3, 2e3, 3e3), widths=(1.0, 1.0, 1.0), slopes=(0, 0, 0),
+        offsets=(10.0, 20.0, 30.0), domain=(0.0, 1.0),
+    )  # fmt: skip
+    moved = k_p.from_vector([1.0, 2.5, 7.0, 900.0, 500.0, 1100.0])
+    rng = np.random.default_rng(0)
+    xs = np.concatenate([[0.0, T_DEMO, -1.0, T_DEMO + 1.0], rng.uniform(-2.0, T_DEMO + 2.0, 300)])
+    out = np.full(6, np.nan)
+    for a, b in ((k_p, k_o), (far, moved), (moved, far)):
+        ev = StiffnessEvaluator(StiffnessProfiles(k_p=a, k_o=b), compiled=compiled)
+        assert ev.compiled is compiled
+        for x in xs.tolist():
+            got = ev.diagonal_into(x, out)
+            want = (lwr_value(a, x), lwr_value(b, x))
+            assert got == pytest.approx(want, rel=1e-12, abs=1e-12)
+            assert type(got[0]) is float and type(got[1]) is float
+            np.testing.assert_array_equal(out, [got[0]] * 3 + [got[1]] * 3)
+        assert ev.value(2.0) == StiffnessProfiles(k_p=a, k_o=b).value(2.0)
+    # an x of another type (an int, numpy's float) and an out of another dtype still work
+    ev = StiffnessEvaluator(StiffnessProfiles(k_p=k_p, k_o=k_o), compiled=compiled)
+    want = (lwr_value(k_p, 3.0), lwr_value(k_o, 3.0))
+    assert ev.diagonal_into(3, out) == pytest.approx(want, rel=1e-12)
+    assert ev.diagonal_into(np.float64(3.0), out) == pytest.approx(want, rel=1e-12)
+    out32 = np.zeros(6, dtype=np.float32)
+    ev.diagonal_into(3.0, out32)
+    np.testing.assert_allclose(out32, [want[0]] * 3 + [want[1]] * 3, rtol=1e-6)
+    with pytest.raises(InputError, match=r"shape \(6,\)"):
+        ev.diagonal_into(3.0, np.zeros(5))
+    with pytest.raises(ConfigError, match="StiffnessProfiles"):
+        StiffnessEvaluator(k_p)  # type: ignore[arg-type]
 
 
 def test_scalar_evaluation_is_cheap_enough_for_a_1kHz_loop() -> None:

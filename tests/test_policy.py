@@ -9,6 +9,7 @@ import os
 import numpy as np
 import pytest
 
+from handoverkit import jit
 from handoverkit.controllers import ControllerContext, make_controller
 from handoverkit.controllers.dmp_policy import DMPPolicyController
 from handoverkit.errors import (
@@ -319,6 +320,44 @@ def test_the_controller_follows_its_arms_dmp_stiffness_and_hand_schedule(demo, r
     phases = [c.phase for c in cmds]
     changes = [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
     assert changes == ["move", "release" if giver else "grasp"]
+
+
+@pytest.mark.skipif(not jit.ENABLED, reason=jit.REASON)
+@pytest.mark.parametrize("role", [Role.GIVER, Role.RECEIVER])
+def test_the_controller_commands_the_same_with_and_without_kernels(demo, role):
+    """Kernels on and off: the same commands, tick by tick, over waiting, "go", moving and
+    the hand's action, with jittered and skipped ticks; and a command kept from an earlier
+    tick is never changed by a later one (each tick's arrays are new)."""
+    policy = dataclasses.replace(demo, s_f=3.0, t_r_s=0.15, t_g_s=0.25)
+    ctx = context(role)
+    fast = DMPPolicyController(ctx, policy, compiled=True)
+    ref = DMPPolicyController(ctx, policy, compiled=False)
+    rng = np.random.default_rng(7)
+    start = obs_at(ctx, 0.0)
+    start = dataclasses.replace(start, p_world_ee=start.p_world_ee + rng.normal(0.0, 0.01, 3))
+    fast.reset(start)
+    ref.reset(start)
+    t, kept = 0.0, []
+    for k in range(700):
+        t += 0.001 * float(rng.choice([1, 1, 1, 1, 2])) + float(rng.normal(0.0, 2e-5))
+        obs = obs_at(ctx, t, ("go",) if k == 60 else ())
+        a, b = fast.step(obs), ref.step(obs)
+        for name in ("p_world_target", "q_world_target", "twist_target", "stiffness"):
+            np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(a.wrench_ff, b.wrench_ff)
+        assert a.damping is None and b.damping is None
+        assert (a.grip_force_N, a.phase) == (b.grip_force_N, b.phase)
+        assert a.signals.keys() == b.signals.keys()
+        for key in a.signals:
+            assert a.signals[key] == pytest.approx(b.signals[key], rel=1e-12)
+        assert fast.phase == ref.phase
+        kept.append((a, {n: getattr(a, n).copy() for n in ("p_world_target", "twist_target")}))
+    hand_phase = "release" if role is Role.GIVER else "grasp"
+    assert {c.phase for c, _ in kept} == {"wait", "move", hand_phase}
+    for cmd, values in kept:
+        for name, value in values.items():
+            np.testing.assert_array_equal(getattr(cmd, name), value)
+    assert len({id(c.stiffness) for c, _ in kept}) == len(kept)
 
 
 def test_a_policy_file_in_controller_params_is_loaded_or_refused(demo, tmp_path):

@@ -31,8 +31,11 @@ packaged default and a ``policy`` file named in ``controller_params``), and
 ``handoverkit.learning`` runs roll-outs through the runner, which builds
 controllers; a controller importing ``learning`` would close that loop.
 
-The per-tick work is one :meth:`CartesianDMP.step` (about 10 us, plain
-floats), two LWR evaluations (about 2 us each) and the :class:`Command`.
+The per-tick work is one :meth:`CartesianDMP.step_into` and one
+:meth:`~handoverkit.motion.lwr.StiffnessEvaluator.diagonal_into` (a numba
+kernel each, about 1 us; with ``compiled=False`` their references, plain
+floats: about 10-20 us and 2 x 2 us) and the :class:`Command`, whose arrays
+view one new buffer per tick (nothing a command holds is reused later).
 """
 
 from __future__ import annotations
@@ -60,7 +63,7 @@ from handoverkit.errors import (
     OutputError,
 )
 from handoverkit.motion.dmp import CartesianDMP, CartesianDMPParams
-from handoverkit.motion.lwr import LwrModel, StiffnessProfiles, lwr_value
+from handoverkit.motion.lwr import LwrModel, StiffnessEvaluator, StiffnessProfiles, lwr_value
 from handoverkit.party import Command, Observation, Role
 
 __all__ = [
@@ -390,6 +393,9 @@ class DMPPolicyController:
         context: what the arm knows before the trial; ``context.role`` picks the arm.
         policy: the policy (both arms; see :func:`default_policy`).
         params: grip force (and the policy file the registry loaded ``policy`` from).
+        compiled: step the DMP and evaluate the stiffness with numba kernels
+            (``None``: :data:`handoverkit.jit.ENABLED`); ``False`` runs their
+            references. Both give the same commands, to round-off.
     """
 
     name = "dmp-policy"
@@ -399,6 +405,8 @@ class DMPPolicyController:
         context: ControllerContext,
         policy: HandoverPolicy,
         params: DMPPolicyParams | None = None,
+        *,
+        compiled: bool | None = None,
     ) -> None:
         if not isinstance(policy, HandoverPolicy):
             raise ConfigError(
@@ -411,7 +419,8 @@ class DMPPolicyController:
         self.role = context.role
         self._giver = self.role is Role.GIVER
         arm = policy.arm(self.role)
-        self._dmp = CartesianDMP(arm.dmp, speed=policy.s_f)
+        self._dmp = CartesianDMP(arm.dmp, speed=policy.s_f, compiled=compiled)
+        self._stiffness = StiffnessEvaluator(arm.stiffness, compiled=compiled)
         self._k_p_model = arm.stiffness.k_p
         self._k_o_model = arm.stiffness.k_o
         self._t_hand = policy.t_g_s if self._giver else policy.t_r_s
@@ -439,15 +448,16 @@ class DMPPolicyController:
     def step(self, obs: Observation) -> Command:
         """The DMP's pose and twist with the profile's stiffness; the hand on its schedule."""
         dmp = self._dmp
+        stiffness = np.empty(6)  # new each tick: a command may be kept after the tick
         if self._t_go is None:
             if "go" not in obs.cues:
-                k_p, k_o = self.stiffness_at(0.0)
+                self._stiffness.diagonal_into(0.0, stiffness)
                 self.phase = "wait"
                 return Command(
                     p_world_target=self._p_start,
                     q_world_target=self._q_start,
                     twist_target=self._zero6,
-                    stiffness=np.array((k_p, k_p, k_p, k_o, k_o, k_o)),
+                    stiffness=stiffness,
                     wrench_ff=self._zero6,
                     grip_force_N=self._grip if self._giver else 0.0,
                     phase="wait",
@@ -456,10 +466,13 @@ class DMPPolicyController:
             dmp.reset(np.concatenate([self._p_start, self._q_start]))
         t = obs.t_s - self._t_go
         lag = t - dmp.time_s
-        pose = dmp.step(lag) if lag > self._half_dt else dmp.pose
+        motion = np.empty(13)  # [pose (7); twist (6)], new each tick; the command views it
+        if lag > self._half_dt:
+            dmp.step_into(lag, motion)
+        else:
+            dmp.pose_twist_into(motion)
         x = dmp.time_s / dmp.tau_s
-        k_p = lwr_value(self._k_p_model, x)
-        k_o = lwr_value(self._k_o_model, x)
+        k_p, k_o = self._stiffness.diagonal_into(x, stiffness)
         acted = t >= self._t_hand - self._half_dt
         if self._giver:
             grip = 0.0 if acted else self._grip
@@ -469,10 +482,10 @@ class DMPPolicyController:
             phase = "grasp" if acted else ("move" if x < 1.0 else "hold")
         self.phase = phase
         return Command(
-            p_world_target=pose[:3],
-            q_world_target=pose[3:],
-            twist_target=dmp.twist,
-            stiffness=np.array((k_p, k_p, k_p, k_o, k_o, k_o)),
+            p_world_target=motion[:3],
+            q_world_target=motion[3:7],
+            twist_target=motion[7:],
+            stiffness=stiffness,
             wrench_ff=self._zero6,
             grip_force_N=grip,
             phase=phase,

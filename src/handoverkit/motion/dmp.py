@@ -57,10 +57,12 @@ factor ``s_f`` runs the primitive ``s_f`` times faster than the demonstration:
 The numerics are module functions of arrays (:func:`fit_position_dmp`,
 :func:`step_position_dmp`, :func:`rollout_position_dmp` and the quaternion and
 Cartesian ones); :class:`CartesianDMP` holds the state of one run for the
-1 kHz loop and steps it with plain float arithmetic (about 10 us a step in
-CPython, against about 140 us for the two numpy reference steps); it computes
-what :func:`step_position_dmp` and :func:`step_quaternion_dmp` compute, to
-round-off (tested).
+1 kHz loop in packed vectors and steps it with a numba kernel
+(:mod:`handoverkit.motion._dmp_kernel`, about 1 us a step) or, with
+``compiled=False``, its reference: the same arithmetic on plain Python floats
+(about 10-20 us a step in CPython, against about 140 us for the two numpy
+reference steps). Both compute what :func:`step_position_dmp` and
+:func:`step_quaternion_dmp` compute, to round-off (tested).
 """
 
 from __future__ import annotations
@@ -73,6 +75,8 @@ from typing import Any
 
 import numpy as np
 
+import handoverkit.motion._dmp_kernel as _kernel
+from handoverkit import jit
 from handoverkit.errors import ConfigError, InputError
 from handoverkit.spatial import (
     SMALL_ANGLE,
@@ -1081,13 +1085,20 @@ class CartesianDMP:
     """One run of a Cartesian DMP (seed 001 eq. 5-11) for a 1 kHz loop.
 
     Holds the pose, velocity, phase and goal; :meth:`step` advances them with
-    the arithmetic of :func:`step_position_dmp` and :func:`step_quaternion_dmp`
-    written on Python floats (no per-step array allocation but the returned pose).
+    the arithmetic of :func:`step_position_dmp` and :func:`step_quaternion_dmp`.
+    The state (``p``, ``z``, ``q``, ``eta``, ``s``, ``t``), the parameters and
+    the last pose and twist are packed vectors (:data:`_dmp_kernel.LAYOUT
+    <handoverkit.motion._dmp_kernel.LAYOUT>`) that both paths read and write:
+    the numba kernel :func:`~handoverkit.motion._dmp_kernel.dmp_step` (about
+    1 us a step) or the reference, the same arithmetic on Python floats
+    (about 10-20 us); they agree to round-off (tested).
 
     Args:
         params: the fitted primitives (:func:`fit_cartesian_dmp`).
         speed: ``s_f``: the run is ``s_f`` times faster than the demonstration,
             ``tau = T_demo / s_f`` (seed 001's speed factor).
+        compiled: step with the numba kernel (``None``:
+            :data:`handoverkit.jit.ENABLED`); ``False`` runs the float reference.
 
     Example::
 
@@ -1097,7 +1108,9 @@ class CartesianDMP:
             pose = dmp.step(0.001)       # [x y z qw qx qy qz]
     """
 
-    def __init__(self, params: CartesianDMPParams, speed: float = 1.0) -> None:
+    def __init__(
+        self, params: CartesianDMPParams, speed: float = 1.0, *, compiled: bool | None = None
+    ) -> None:
         if not isinstance(params, CartesianDMPParams):
             raise ConfigError(
                 f"CartesianDMP.params: expected CartesianDMPParams, got {type(params).__name__}"
@@ -1105,13 +1118,41 @@ class CartesianDMP:
         self.params = params
         self.speed = _check_speed("CartesianDMP", speed)
         self.tau_s = params.tau_s / self.speed
+        self.compiled = jit.use_compiled(compiled)
+        if self.compiled:
+            _kernel.ready()
         gn = params.position.gains
         self._az, self._bz, self._as = gn.alpha_z, gn.beta_z, gn.alpha_s
-        c = basis_centres(params.position.n_basis, gn.alpha_s)
+        n = params.position.n_basis
+        c = basis_centres(n, gn.alpha_s)
         sig = basis_widths(c)
-        self._basis = tuple(zip(c.tolist(), (1.0 / (2.0 * sig * sig)).tolist(), strict=True))
+        inv_two_var = 1.0 / (2.0 * sig * sig)
+        # the reference's copies of the parameters, as Python floats
+        self._basis = tuple(zip(c.tolist(), inv_two_var.tolist(), strict=True))
         self._wp = tuple(tuple(row) for row in params.position.weights.tolist())
         self._wo = tuple(tuple(row) for row in params.orientation.weights.tolist())
+        # the packed vectors of both paths (_dmp_kernel.LAYOUT), and views of their fields
+        lay = _kernel.LAYOUT
+        self._at = lay.offsets(n=n)
+        self._state = np.zeros(lay.size("state", n=n))
+        self._vec = np.zeros(lay.size("params", n=n))
+        self._out = np.zeros(lay.size("out", n=n))
+        self._sv = lay.views("state", self._state, self._at, n=n)
+        self._pv = lay.views("params", self._vec, self._at, n=n)
+        ov = lay.views("out", self._out, self._at, n=n)
+        self._pose_out, self._twist_out = ov["pose"], ov["twist"]
+        self._s_at = int(self._at[lay.index("s")])
+        self._t_at = int(self._at[lay.index("t")])
+        pv = self._pv
+        pv["w_p"][...] = params.position.weights
+        pv["w_o"][...] = params.orientation.weights
+        pv["centres"][:] = c
+        pv["inv_two_var"][:] = inv_two_var
+        for name, value in (
+            ("alpha_z", self._az), ("beta_z", self._bz), ("alpha_s", self._as),
+            ("tau", self.tau_s), ("h_max", MAX_STEP_FACTOR * self.tau_s / self._az),
+        ):  # fmt: skip
+            pv[name][...] = value
         self.reset()
 
     # ----------------------------------------------------------------- state
@@ -1127,18 +1168,19 @@ class CartesianDMP:
             p, q = self.params.position.p_start, self.params.orientation.q_start
         else:
             p, q = _pose("CartesianDMP.reset", "pose", pose)
+        sv = self._sv
         if twist is None:
-            z = [0.0, 0.0, 0.0]
-            eta = [0.0, 0.0, 0.0]
+            sv["z"][:] = 0.0
+            sv["eta"][:] = 0.0
         else:
             tw = _vector("CartesianDMP.reset", "twist", twist, 6) * self.tau_s
-            z, eta = tw[:3].tolist(), tw[3:].tolist()
-        self._p: list[float] = p.tolist()
-        self._q: list[float] = q.tolist()
-        self._z: list[float] = z
-        self._eta: list[float] = eta
-        self._s = 1.0
-        self._t = 0.0
+            sv["z"][:] = tw[:3]
+            sv["eta"][:] = tw[3:]
+        sv["p"][:] = p
+        sv["q"][:] = q
+        sv["s"][...] = 1.0
+        sv["t"][...] = 0.0
+        self._write_out()
         self._p0 = p.copy()
         self._q0 = q.copy()
         self._goal_q = self.params.orientation.goal
@@ -1158,21 +1200,37 @@ class CartesianDMP:
         self._apply_goal(g_p, g_q)
 
     def _apply_goal(self, g_p: np.ndarray, g_q: np.ndarray) -> None:
+        """The goal and the amplitudes of eq. 6 and 11, in the packed parameters and as floats."""
         self._goal_q = g_q
+        a_p = self.params.position.amplitude(self._p0, g_p)
+        a_o = self.params.orientation.amplitude(self._q0, g_q)
+        pv = self._pv
+        pv["goal_p"][:] = g_p
+        pv["goal_q"][:] = g_q
+        pv["amp_p"][:] = a_p
+        pv["amp_o"][:] = a_o
         self._gp: list[float] = g_p.tolist()
         self._gq: list[float] = g_q.tolist()
-        self._ap: list[float] = self.params.position.amplitude(self._p0, g_p).tolist()
-        self._ao: list[float] = self.params.orientation.amplitude(self._q0, g_q).tolist()
+        self._ap: list[float] = a_p.tolist()
+        self._ao: list[float] = a_o.tolist()
+
+    def _write_out(self) -> None:
+        """The output vector's pose ``[p; q]`` and twist ``[z; eta] / tau`` from the state."""
+        sv = self._sv
+        self._pose_out[:3] = sv["p"]
+        self._pose_out[3:] = sv["q"]
+        self._twist_out[:3] = sv["z"] / self.tau_s
+        self._twist_out[3:] = sv["eta"] / self.tau_s
 
     @property
     def pose(self) -> np.ndarray:
-        """``[x, y, z, qw, qx, qy, qz]``, shape ``(7,)``."""
-        return np.array(self._p + self._q)
+        """``[x, y, z, qw, qx, qy, qz]``, shape ``(7,)`` (a new array)."""
+        return self._pose_out.copy()
 
     @property
     def twist(self) -> np.ndarray:
         """``[v; omega]``: linear (m/s) and angular (rad/s) velocity, world frame, ``(6,)``."""
-        return np.array(self._z + self._eta) / self.tau_s
+        return self._twist_out.copy()
 
     @property
     def goal(self) -> np.ndarray:
@@ -1182,20 +1240,21 @@ class CartesianDMP:
     @property
     def phase(self) -> float:
         """``s`` of eq. 7: 1 at the start, ``exp(-alpha_s)`` at ``t = tau``."""
-        return self._s
+        return float(self._state[self._s_at])
 
     @property
     def time_s(self) -> float:
         """Time since :meth:`reset`, s."""
-        return self._t
+        return float(self._state[self._t_at])
 
     def position_state(self) -> PositionDMPState:
         """The position part as a :class:`PositionDMPState` (for the reference functions)."""
+        sv = self._sv
         return PositionDMPState(
-            np.array(self._p),
-            np.array(self._z),
-            self._s,
-            self._t,
+            sv["p"].copy(),
+            sv["z"].copy(),
+            self.phase,
+            self.time_s,
             np.array(self._gp),
             self._p0,
             self.tau_s,
@@ -1203,11 +1262,12 @@ class CartesianDMP:
 
     def orientation_state(self) -> QuaternionDMPState:
         """The orientation part as a :class:`QuaternionDMPState`."""
+        sv = self._sv
         return QuaternionDMPState(
-            np.array(self._q),
-            np.array(self._eta),
-            self._s,
-            self._t,
+            sv["q"].copy(),
+            sv["eta"].copy(),
+            self.phase,
+            self.time_s,
             np.array(self._gq),
             self._q0,
             self.tau_s,
@@ -1219,6 +1279,46 @@ class CartesianDMP:
         """Advance by ``dt_s`` (s, > 0, any size) and return the new pose, shape ``(7,)``."""
         if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
             dt_s = _check_dt("CartesianDMP.step", dt_s)  # an int, numpy scalar, or an error
+        if self.compiled:
+            _kernel.dmp_step(self._state, self._vec, self._at, dt_s, self._out)
+        else:
+            self._step_reference(dt_s)
+        return self._pose_out.copy()
+
+    def step_into(self, dt_s: float, out: np.ndarray) -> None:
+        """:meth:`step`, writing the new pose and twist ``[pose (7); twist (6)]`` into ``out``.
+
+        For a loop that hands the numbers on without building arrays of its own.
+
+        Args:
+            dt_s: step, s, > 0.
+            out: an array of shape ``(13,)``, written (the kernel writes a
+                C-contiguous float64 one itself; the reference writes any other).
+
+        Raises:
+            InputError: a bad ``dt_s`` or ``out``.
+        """
+        if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
+            dt_s = _check_dt("CartesianDMP.step_into", dt_s)
+        if not (type(out) is np.ndarray and out.shape == (13,)):
+            raise InputError("CartesianDMP.step_into: out expected an array of shape (13,)")
+        if self.compiled:
+            try:  # out's own vector: the pose and twist at offsets 0 and 7, as in self._out
+                _kernel.dmp_step(self._state, self._vec, self._at, dt_s, out)
+                return
+            except TypeError:  # not a vector the kernel was compiled for (strided, float32...)
+                pass
+        self.step(dt_s)
+        out[:7] = self._pose_out
+        out[7:] = self._twist_out
+
+    def pose_twist_into(self, out: np.ndarray) -> None:
+        """Write the current ``[pose (7); twist (6)]`` into ``out`` ``(13,)``, without a step."""
+        out[:7] = self._pose_out
+        out[7:] = self._twist_out
+
+    def _step_reference(self, dt_s: float) -> None:
+        """The step on Python floats: the kernel's reference (reads and writes the packed state)."""
         tau = self.tau_s
         az, bz = self._az, self._bz
         h_max = MAX_STEP_FACTOR * tau / az
@@ -1226,7 +1326,9 @@ class CartesianDMP:
         h = dt_s / n
         k = h / tau
         decay = math.exp(-self._as * h / tau)
-        p, z, q, eta = self._p, self._z, self._q, self._eta
+        # the packed state, in _dmp_kernel.LAYOUT's order
+        px, py, pz, zx, zy, zz_, qw, qx, qy, qz, ex_, ey_, ez_, s, t = self._state.tolist()
+        p, z, q, eta = [px, py, pz], [zx, zy, zz_], [qw, qx, qy, qz], [ex_, ey_, ez_]
         gx, gy, gz = self._gp
         apx, apy, apz = self._ap
         aox, aoy, aoz = self._ao
@@ -1236,7 +1338,6 @@ class CartesianDMP:
         basis = self._basis
         exp = math.exp
         dot = _dot
-        s = self._s
         for _ in range(n):
             # eq. 9 and 8: psi_i(s), then s / sum(psi) * sum(psi_i w_mi)
             psi = [exp(-hh * (s - c) * (s - c)) for c, hh in basis]
@@ -1273,9 +1374,9 @@ class CartesianDMP:
             inv = 1.0 / math.sqrt(w * w + x * x + y * y + zz * zz)
             q = [w * inv, x * inv, y * inv, zz * inv]
             s = s * decay
-        self._p, self._z, self._q, self._eta, self._s = p, z, q, eta, s
-        self._t += dt_s
-        return np.array(p + q)
+        self._state[:] = p + z + q + eta + [s, t + dt_s]  # in _dmp_kernel.LAYOUT's order
+        self._pose_out[:] = p + q
+        self._twist_out[:] = [v / tau for v in z + eta]
 
 
 def _dot(a: list[float], b: tuple[float, ...]) -> float:

@@ -28,6 +28,10 @@ the centres and offsets: 6 numbers per profile, 12 per arm
 (:class:`StiffnessProfiles`). Inputs outside the model's ``domain`` are
 clamped into it, so the profile holds its end values instead of following a
 line's slope past the demonstration.
+
+In the 1 kHz loop, :class:`StiffnessEvaluator` evaluates both profiles of an
+arm with one numba call (:data:`STIFFNESS_LAYOUT` packs them);
+:func:`lwr_value` is its reference.
 """
 
 from __future__ import annotations
@@ -38,11 +42,13 @@ from typing import Literal
 
 import numpy as np
 
+from handoverkit import jit
 from handoverkit.errors import ConfigError, InputError
 
 __all__ = [
     "N_BASIS_SEED001",
     "LwrModel",
+    "StiffnessEvaluator",
     "StiffnessProfiles",
     "fit_lwr",
     "fit_stiffness_profiles",
@@ -443,3 +449,145 @@ def fit_stiffness_profiles(
         for y in (k_p, k_o)
     ]
     return StiffnessProfiles(k_p=models[0], k_o=models[1])
+
+
+# --------------------------------------------------------------------------- the 1 kHz form
+
+STIFFNESS_LAYOUT = jit.Layout(
+    params=(
+        ("kp_domain", (2,)), ("kp_centres", ("kp",)), ("kp_inv_two_var", ("kp",)),
+        ("kp_slopes", ("kp",)), ("kp_offsets", ("kp",)),
+        ("ko_domain", (2,)), ("ko_centres", ("ko",)), ("ko_inv_two_var", ("ko",)),
+        ("ko_slopes", ("ko",)), ("ko_offsets", ("ko",)),
+    ),
+)  # fmt: skip
+"""The packed ``params`` of :func:`_stiffness_kernel`: both profiles of a
+:class:`StiffnessProfiles`, each as five consecutive fields (``kp`` and ``ko``
+lines; ``inv_two_var`` is ``1 / (2 sigma_k^2)``)."""
+
+_KP, _KO = STIFFNESS_LAYOUT.index("kp_domain"), STIFFNESS_LAYOUT.index("ko_domain")
+
+
+@jit.njit
+def _profile_value(params: np.ndarray, at: np.ndarray, first: int, x: float) -> float:
+    """:func:`lwr_value` of the profile whose five fields start at ``at[first]``."""
+    o_dom, o_c, o_inv = at[first], at[first + 1], at[first + 2]
+    o_a, o_b = at[first + 3], at[first + 4]
+    n = o_inv - o_c  # the centres are (K,), followed by the 1 / (2 sigma^2)
+    lo, hi = params[o_dom], params[o_dom + 1]
+    if x < lo:
+        x = lo
+    elif x > hi:
+        x = hi
+    e_min = math.inf
+    for k in range(n):
+        d = x - params[o_c + k]
+        e_min = min(e_min, d * d * params[o_inv + k])
+    num = 0.0
+    den = 0.0
+    for k in range(n):
+        d = x - params[o_c + k]
+        w = math.exp(e_min - d * d * params[o_inv + k])
+        den += w
+        num += w * (params[o_a + k] * d + params[o_b + k])
+    return num / den
+
+
+@jit.njit
+def _stiffness_kernel(
+    params: np.ndarray, at: np.ndarray, x: float, out: np.ndarray
+) -> tuple[float, float]:
+    """``(K_p, K_o)`` at ``x`` (eq. 15), also written as ``out = [K_p x3, K_o x3]`` ``(6,)``."""
+    k_p = _profile_value(params, at, _KP, x)
+    k_o = _profile_value(params, at, _KO, x)
+    for i in range(3):
+        out[i] = k_p
+        out[3 + i] = k_o
+    return k_p, k_o
+
+
+_ready = False
+
+
+def _stiffness_ready() -> None:
+    """Compile (or load) the kernel once per process, then freeze its types (float64 ``out``)."""
+    global _ready
+    if _ready:
+        return
+    model = LwrModel((0.0, 0.5, 1.0), (0.2, 0.2, 0.2), (0.0, 0.0, 0.0), (1.0, 2.0, 3.0), (0.0, 1.0))
+    ev = StiffnessEvaluator(StiffnessProfiles(model, model), compiled=False)
+    _stiffness_kernel(ev._vec, ev._at, 0.5, np.zeros(6))
+    if hasattr(_stiffness_kernel, "disable_compile"):  # a numba dispatcher, not the function
+        _stiffness_kernel.disable_compile()
+    _ready = True
+
+
+jit.on_warm_up(_stiffness_ready)
+
+
+def _pack_profiles(profiles: StiffnessProfiles, params: np.ndarray, at: np.ndarray) -> None:
+    """Write both profiles into ``params`` (:data:`STIFFNESS_LAYOUT`)."""
+    sizes = {"kp": profiles.k_p.n_basis, "ko": profiles.k_o.n_basis}
+    v = STIFFNESS_LAYOUT.views("params", params, at, **sizes)
+    for prefix, model in (("kp", profiles.k_p), ("ko", profiles.k_o)):
+        v[f"{prefix}_domain"][:] = model.domain
+        v[f"{prefix}_centres"][:] = model.centres
+        v[f"{prefix}_inv_two_var"][:] = model._inv_two_var
+        v[f"{prefix}_slopes"][:] = model.slopes
+        v[f"{prefix}_offsets"][:] = model.offsets
+
+
+class StiffnessEvaluator:
+    """A :class:`StiffnessProfiles` evaluated at one input per tick, for a 1 kHz loop.
+
+    :meth:`diagonal_into` writes the Cartesian stiffness diagonal ``[K_p x3,
+    K_o x3]`` at ``x`` (eq. 15 for both profiles) into a caller's vector and
+    returns ``(K_p, K_o)``: with ``compiled``, one numba call on both profiles
+    packed as :data:`STIFFNESS_LAYOUT` says (about 1 us); otherwise
+    :func:`lwr_value` twice, the reference, which it equals to round-off.
+
+    Args:
+        profiles: the two profiles.
+        compiled: use the numba kernel (``None``: :data:`handoverkit.jit.ENABLED`);
+            ``False`` runs :func:`lwr_value`.
+    """
+
+    def __init__(self, profiles: StiffnessProfiles, *, compiled: bool | None = None) -> None:
+        if not isinstance(profiles, StiffnessProfiles):
+            raise ConfigError(
+                "StiffnessEvaluator.profiles: expected StiffnessProfiles, "
+                f"got {type(profiles).__name__}"
+            )
+        self.profiles = profiles
+        self.compiled = jit.use_compiled(compiled)
+        if self.compiled:
+            _stiffness_ready()
+        sizes = {"kp": profiles.k_p.n_basis, "ko": profiles.k_o.n_basis}
+        self._at = STIFFNESS_LAYOUT.offsets(**sizes)
+        self._vec = np.zeros(STIFFNESS_LAYOUT.size("params", **sizes))
+        _pack_profiles(profiles, self._vec, self._at)
+
+    def value(self, x: float) -> tuple[float, float]:
+        """``(K_p, K_o)`` at ``x``, N/m and N m/rad (:meth:`StiffnessProfiles.value`)."""
+        return self.profiles.value(x)
+
+    def diagonal_into(self, x: float, out: np.ndarray) -> tuple[float, float]:
+        """Write ``[K_p, K_p, K_p, K_o, K_o, K_o]`` at ``x`` into ``out`` and return ``(K_p, K_o)``.
+
+        Args:
+            x: input (s or phase), a float; clamped into each profile's domain.
+            out: a float64 vector of shape ``(6,)``, written.
+
+        Raises:
+            InputError: ``out`` is not an array of shape ``(6,)``.
+        """
+        if not (type(out) is np.ndarray and out.shape == (6,)):
+            raise InputError("StiffnessEvaluator.diagonal_into: out expected shape (6,)")
+        if self.compiled:
+            try:
+                return _stiffness_kernel(self._vec, self._at, x, out)
+            except TypeError:  # an x or out of a type the kernel was not compiled for
+                pass
+        k_p, k_o = lwr_value(self.profiles.k_p, x), lwr_value(self.profiles.k_o, x)
+        out[:] = (k_p, k_p, k_p, k_o, k_o, k_o)
+        return k_p, k_o

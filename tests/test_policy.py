@@ -26,6 +26,7 @@ from handoverkit.learning.policy import (
     PARAM_INDEX,
     PARAM_NAMES,
     HandoverPolicy,
+    base_policy,
     decode,
     default_policy,
     demonstration_trial,
@@ -208,6 +209,15 @@ def test_with_speed_is_the_accelerated_demonstration(demo):
     assert (kept.t_r_s, kept.t_g_s) == (demo.t_r_s, demo.t_g_s)
     with pytest.raises(ConfigError, match="s_f"):
         with_speed(demo, 0.0)
+
+
+def test_base_grasps_at_the_same_path_point_and_keeps_the_hands_closing_time(demo):
+    base = base_policy(demo, 3.0)
+    assert base.s_f == 3.0 and base.giver == demo.giver and base.receiver == demo.receiver
+    assert base.t_r_s == pytest.approx(T_R_DEMO / 3.0)
+    assert base.t_g_s - base.t_r_s == pytest.approx(T_G_DEMO - T_R_DEMO)  # 0.805 s, unscaled
+    with pytest.raises(ConfigError, match="s_f"):
+        base_policy(demo, -1.0)
 
 
 # --------------------------------------------------------------------------- files

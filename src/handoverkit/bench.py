@@ -65,6 +65,7 @@ from handoverkit.errors import (
     MissingFileError,
     NotAvailableError,
 )
+from handoverkit.workers import WORKER_ENV, init_worker, worker_env
 
 if TYPE_CHECKING:
     from handoverkit.runner import RunOptions
@@ -81,6 +82,9 @@ EXECUTORS = ("process", "ray")
 NO_CONTROLLER = "none"
 """The controller entry of a pairing without a robot (``h2h``): the trial names no controller."""
 
+POLICY_CONTROLLERS = ("r2r-demo", "dmp-policy")
+"""What a policy bench's rows run (:attr:`BenchConfig.policies`): the demonstration, or a policy."""
+
 PER_TRIAL_KEYS = frozenset({"seed", "controller"})
 """Config keys the bench sets per trial; overrides may not set them."""
 
@@ -95,8 +99,6 @@ TABLE_METRICS: tuple[tuple[str, str], ...] = (
 
 SEED_RULE = "numpy.random.SeedSequence(bench_seed, spawn_key=(index,)).generate_state(1)[0]"
 """How a trial's seed derives from the bench seed and the trial index (recorded in bench.json)."""
-
-_WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 
 # --------------------------------------------------------------------------- config
@@ -128,6 +130,14 @@ class BenchConfig:
             "hammer", "timeout_s": 5.0}``); not ``seed`` or ``controller``.
         out_dir: folder for ``bench.json`` and ``comparison.png``; ``None``
             writes nothing (and cannot resume).
+        policies: ``r2r`` only, instead of ``controllers``: seed 001's
+            comparison rows, label -> policy file or ``None`` for the row's
+            default (:func:`handoverkit.learning.compare.resolve_policies`:
+            ``demo``, ``base``, ``s1``, ``s2``). Each trial is then also scored
+            by :func:`~handoverkit.learning.compare.table2_metrics`, the first
+            trial of each row is recorded to ``trials/<label>-0.mcap`` and the
+            figures ``hand_x.png`` (Fig. 5) and ``external_force.png`` (Fig. 7)
+            are drawn from them.
     """
 
     scenario: str = "r2h"
@@ -139,6 +149,7 @@ class BenchConfig:
     config_path: Path | None = None
     overrides: Mapping[str, Any] = field(default_factory=dict)
     out_dir: Path | None = None
+    policies: Mapping[str, str | os.PathLike[str] | None] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         from handoverkit.controllers import CONTROLLERS
@@ -149,6 +160,27 @@ class BenchConfig:
                 f"BenchConfig.scenario: unknown {self.scenario!r}; "
                 f"valid scenarios are {sorted(PAIRINGS)}"
             )
+        if not isinstance(self.policies, Mapping):
+            raise ConfigError(
+                f"BenchConfig.policies: expected a mapping label -> file, got {self.policies!r}"
+            )
+        if self.policies:
+            if self.scenario != "r2r":
+                raise ConfigError(
+                    f"BenchConfig.policies: seed 001's policies run in 'r2r', not {self.scenario!r}"
+                )
+            if self.controllers and tuple(self.controllers) != POLICY_CONTROLLERS:
+                raise ConfigError(
+                    "BenchConfig: give controllers or policies, not both "
+                    f"(got {list(self.controllers)} and {list(self.policies)})"
+                )
+            for label in self.policies:
+                if not isinstance(label, str) or not label or "/" in label:
+                    raise ConfigError(
+                        f"BenchConfig.policies: a label must be a non-empty name, got {label!r}"
+                    )
+            object.__setattr__(self, "policies", dict(self.policies))
+            object.__setattr__(self, "controllers", POLICY_CONTROLLERS)
         without_robot = not PAIRINGS[self.scenario].robots
         if isinstance(self.controllers, str):
             raise ConfigError(
@@ -196,6 +228,11 @@ class BenchConfig:
                 "use BenchConfig.seed and BenchConfig.controllers"
             )
 
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """The bench's rows: the policies' labels, or the controllers."""
+        return tuple(self.policies) if self.policies else tuple(self.controllers)
+
 
 def _is_int(value: Any) -> bool:
     return isinstance(value, int | np.integer) and not isinstance(value, bool)
@@ -212,7 +249,12 @@ class TrialSpec:
         seed: the trial's seed (:func:`trial_seed`).
         overrides: the effective config overrides (TOML file, then
             :attr:`BenchConfig.overrides`), without seed and controller.
-        config_hash: :func:`config_hash` of ``overrides``.
+        config_hash: :func:`config_hash` of ``overrides`` (and of the
+            policies' files, for a policy bench).
+        policy: the row's label in a policy bench, else ``None``.
+        controller_params: the row's controller parameters (its policy file).
+        s_f: the row's speed factor (scores eq. 18).
+        record_path: write the trial's MCAP here (``None``: not recorded).
     """
 
     scenario: str
@@ -221,6 +263,15 @@ class TrialSpec:
     seed: int
     overrides: Mapping[str, Any]
     config_hash: str
+    policy: str | None = None
+    controller_params: Mapping[str, Any] = field(default_factory=dict)
+    s_f: float = 1.0
+    record_path: str | None = None
+
+    @property
+    def label(self) -> str:
+        """The trial's row: its policy, or its controller."""
+        return self.policy or self.controller
 
     def run_options(self) -> RunOptions:
         """The :class:`~handoverkit.runner.RunOptions` of this trial (no files, no bar)."""
@@ -229,6 +280,9 @@ class TrialSpec:
         per_trial: dict[str, Any] = {"seed": self.seed}
         if self.controller != NO_CONTROLLER:
             per_trial["controller"] = self.controller
+        if self.controller_params:
+            base = self.overrides.get("controller_params") or {}
+            per_trial["controller_params"] = {**base, **self.controller_params}
         return RunOptions(
             scenario=self.scenario,
             overrides={**self.overrides, **per_trial},
@@ -242,10 +296,27 @@ TrialRunner = Callable[[TrialSpec], dict[str, Any]]
 
 
 def run_trial(spec: TrialSpec) -> dict[str, Any]:
-    """Run one trial in the MuJoCo world; returns its metrics (:mod:`handoverkit.metrics`)."""
+    """Run one trial in the MuJoCo world; returns its metrics (:mod:`handoverkit.metrics`).
+
+    A policy bench's trial also gets seed 001's Table 2 columns
+    (:func:`handoverkit.learning.compare.table2_metrics`), and a trial with a
+    ``record_path`` is written there as MCAP.
+    """
     from handoverkit.runner import run
 
-    return run(spec.run_options()).metrics
+    res = run(spec.run_options())
+    metrics = res.metrics
+    if res.trial is None:  # pragma: no cover - a run always keeps its trial
+        raise RuntimeError("run_trial: the run returned no trial")
+    if spec.policy is not None:
+        from handoverkit.learning.compare import table2_metrics
+
+        metrics = {**metrics, **table2_metrics(res.trial, metrics, spec.s_f)}
+    if spec.record_path is not None:
+        from handoverkit.recording import write_trial
+
+        write_trial(res.trial, spec.record_path)
+    return metrics
 
 
 def trial_seed(seed: int, index: int) -> int:
@@ -283,11 +354,25 @@ def effective_overrides(config: BenchConfig) -> dict[str, Any]:
         table = load_toml(config.config_path)
         for key in ("scenario", *PER_TRIAL_KEYS):
             table.pop(key, None)
+    if config.policies:  # under the file: a policy bench runs the learning's roll-outs
+        from handoverkit.learning.compare import BENCH_OVERRIDES
+
+        table = _deep_merge(BENCH_OVERRIDES, table)
     merged = _deep_merge(table, dict(config.overrides))
     for name in config.controllers:
         spec = TrialSpec(config.scenario, name, 0, 0, merged, "")
         build_config(spec.run_options())
     return merged
+
+
+RECORDED_TRIALS = "trials"
+"""The folder of a policy bench's recorded trials (``<label>-0.mcap``), under ``out_dir``."""
+
+
+def _policy_rows(config: BenchConfig, folder: Path) -> dict[str, Any]:
+    from handoverkit.learning.compare import resolve_policies
+
+    return resolve_policies(config.policies, folder)
 
 
 def _deep_merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
@@ -300,19 +385,52 @@ def _deep_merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, 
     return out
 
 
-def plan(config: BenchConfig, overrides: Mapping[str, Any] | None = None) -> list[TrialSpec]:
-    """Every trial of ``config``, trial-major: trial 0 of each controller, then trial 1...
+def plan(
+    config: BenchConfig,
+    overrides: Mapping[str, Any] | None = None,
+    rows: Mapping[str, Any] | None = None,
+) -> list[TrialSpec]:
+    """Every trial of ``config``, trial-major: trial 0 of each row, then trial 1...
 
     Args:
         config: the bench.
         overrides: the effective overrides; default :func:`effective_overrides`.
+        rows: a policy bench's resolved rows
+            (:func:`handoverkit.learning.compare.resolve_policies`); required
+            when ``config.policies`` is set.
+
+    Raises:
+        ConfigError: a policy bench without its rows.
     """
     merged = effective_overrides(config) if overrides is None else dict(overrides)
-    digest = config_hash(merged)
+    if not config.policies:
+        digest = config_hash(merged)
+        return [
+            TrialSpec(config.scenario, name, i, trial_seed(config.seed, i), merged, digest)
+            for i in range(config.trials)
+            for name in config.controllers
+        ]
+    if rows is None or list(rows) != list(config.policies):
+        raise ConfigError("plan: a policy bench needs its resolved rows, one per policy")
+    digest = config_hash(
+        {**merged, "policies": {k: [r.controller, r.digest, r.s_f] for k, r in rows.items()}}
+    )
+    folder = None if config.out_dir is None else Path(config.out_dir) / RECORDED_TRIALS
     return [
-        TrialSpec(config.scenario, name, i, trial_seed(config.seed, i), merged, digest)
+        TrialSpec(
+            config.scenario,
+            row.controller,
+            i,
+            trial_seed(config.seed, i),
+            merged,
+            digest,
+            policy=label,
+            controller_params=row.controller_params(),
+            s_f=row.s_f,
+            record_path=None if folder is None or i else str(folder / f"{label}-{i}.mcap"),
+        )
         for i in range(config.trials)
-        for name in config.controllers
+        for label, row in rows.items()
     ]
 
 
@@ -365,9 +483,9 @@ def _is_number(value: Any) -> bool:
 def aggregate(
     records: Sequence[Mapping[str, Any]], controllers: Sequence[str] | None = None
 ) -> dict[str, dict[str, Any]]:
-    """Per-controller statistics of finished trial records.
+    """Per-row statistics of finished trial records (a row: a controller, or a policy).
 
-    For each controller: ``trials`` (finished records), ``errors`` (status
+    For each row: ``trials`` (finished records), ``errors`` (status
     ``"error"``), ``successes``, ``success_rate`` (successes over finished
     trials, errors included; ``None`` without trials) with its 95 % Wilson
     interval ``success_rate_ci95``, ``failures`` (count per failure kind: the
@@ -377,20 +495,19 @@ def aggregate(
     skipped.
 
     Args:
-        records: trial records (``controller``, ``status``, ``metrics``), as
-            in ``bench.json``.
-        controllers: the controllers to report, in order (each gets an entry,
-            empty ones too); default those of the records in order of
-            appearance.
+        records: trial records (``controller``, ``status``, ``metrics``, and
+            ``policy`` in a policy bench), as in ``bench.json``.
+        controllers: the rows to report, in order (each gets an entry, empty
+            ones too); default those of the records in order of appearance.
     """
     from handoverkit.metrics import FAILURES
 
     if controllers is None:
-        controllers = list(dict.fromkeys(str(r["controller"]) for r in records))
+        controllers = list(dict.fromkeys(_label(r) for r in records))
     names = list(controllers)
     out: dict[str, dict[str, Any]] = {}
     for name in names:
-        mine = [r for r in records if r["controller"] == name]
+        mine = [r for r in records if _label(r) == name]
         errors = sum(1 for r in mine if r["status"] != "ok")
         ran = [r["metrics"] for r in mine if r["status"] == "ok"]
         passed = [m for m in ran if m.get("success") is True]
@@ -413,6 +530,11 @@ def aggregate(
             "metrics": {k: summary_stats(_numbers(m.get(k) for m in passed)) for k in numeric},
         }
     return out
+
+
+def _label(rec: Mapping[str, Any]) -> str:
+    """A record's row: its policy in a policy bench, else its controller."""
+    return str(rec.get("policy") or rec["controller"])
 
 
 def _ordered_keys(dicts: Iterable[Mapping[str, Any]]) -> list[str]:
@@ -456,7 +578,7 @@ def load_bench(path: str | os.PathLike[str]) -> dict[str, Any]:
 def _record(
     spec: TrialSpec, metrics: dict[str, Any] | None, error: str | None, t0: float | None
 ) -> dict[str, Any]:
-    return {
+    rec: dict[str, Any] = {
         "scenario": spec.scenario,
         "controller": spec.controller,
         "index": spec.index,
@@ -467,10 +589,13 @@ def _record(
         "elapsed_s": None if t0 is None else time.perf_counter() - t0,
         "metrics": metrics,
     }
+    if spec.policy is not None:
+        rec["policy"] = spec.policy
+    return rec
 
 
 def _key(rec: Mapping[str, Any]) -> tuple[str, int]:
-    return str(rec["controller"]), int(rec["index"])
+    return _label(rec), int(rec["index"])
 
 
 def _resume(
@@ -488,7 +613,7 @@ def _resume(
             f"{str(path)!r} was written by a different bench configuration: {diff}; "
             "use another output folder or remove the file"
         )
-    planned = {(s.controller, s.index): s for s in specs}
+    planned = {(s.label, s.index): s for s in specs}
     done: dict[tuple[str, int], dict[str, Any]] = {}
     for rec in doc["trials"]:
         try:
@@ -499,9 +624,9 @@ def _resume(
         spec = planned.get(key)
         if spec is None or identity != (spec.scenario, spec.seed, spec.config_hash):
             raise ConfigError(
-                f"{str(path)!r} holds trial {key[1]} of controller {key[0]!r} (seed "
+                f"{str(path)!r} holds trial {key[1]} of {key[0]!r} (seed "
                 f"{rec.get('seed')!r}), which is not in this bench of {config.trials} trials "
-                f"of {list(config.controllers)}; rerun with a plan that includes it, or "
+                f"of {list(config.labels)}; rerun with a plan that includes it, or "
                 "use another output folder"
             )
         done[key] = rec
@@ -513,8 +638,8 @@ def _document(
 ) -> dict[str, Any]:
     from handoverkit import __version__
 
-    records = [done[(s.controller, s.index)] for s in specs if (s.controller, s.index) in done]
-    return {
+    records = [done[(s.label, s.index)] for s in specs if (s.label, s.index) in done]
+    doc = {
         "format": BENCH_FORMAT,
         "handoverkit_version": __version__,
         "scenario": config.scenario,
@@ -527,8 +652,19 @@ def _document(
         "trials_per_controller": config.trials,
         "complete": len(records) == len(specs),
         "trials": records,
-        "aggregates": aggregate(records, config.controllers),
+        "aggregates": aggregate(records, config.labels),
     }
+    if config.policies:
+        doc["policies"] = {
+            s.label: {
+                "controller": s.controller,
+                "policy_file": s.controller_params.get("policy"),
+                "s_f": s.s_f,
+            }
+            for s in specs
+            if s.index == 0
+        }
+    return doc
 
 
 # --------------------------------------------------------------------------- executors
@@ -542,28 +678,6 @@ def _attempt(runner: TrialRunner, spec: TrialSpec) -> dict[str, Any]:
     except Exception as exc:
         return _record(spec, None, f"{type(exc).__name__}: {exc}", t0)
     return _record(spec, metrics, None, t0)
-
-
-def _init_worker() -> None:
-    """Leave Ctrl-C to the parent, which stops the bench and keeps ``bench.json``."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-@contextlib.contextmanager
-def _worker_env() -> Iterator[None]:
-    """``OPENBLAS_NUM_THREADS=1`` (and OMP) for the worker processes started inside."""
-    old = {k: os.environ.get(k) for k in _WORKER_ENV}
-    os.environ.update(_WORKER_ENV)
-    try:
-        yield
-    finally:
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 def _execute(
@@ -592,11 +706,11 @@ def _run_pool(
     pool = ProcessPoolExecutor(
         max_workers=min(workers, len(specs)),
         mp_context=multiprocessing.get_context("spawn"),
-        initializer=_init_worker,
+        initializer=init_worker,
     )
     pending: dict[Any, TrialSpec] = {}
     try:
-        with _worker_env():
+        with worker_env():
             pending = {pool.submit(_attempt, runner, spec): spec for spec in specs}
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -639,7 +753,7 @@ def _run_ray(
         ) from None
     if not ray.is_initialized():
         ray.init()
-    remote = ray.remote(num_cpus=1, runtime_env={"env_vars": dict(_WORKER_ENV)})(_attempt)
+    remote = ray.remote(num_cpus=1, runtime_env={"env_vars": dict(WORKER_ENV)})(_attempt)
     limit = len(specs) if workers is None else workers
     queue = list(reversed(specs))
     pending: dict[Any, TrialSpec] = {}
@@ -686,7 +800,7 @@ class BenchResult:
     @property
     def complete(self) -> bool:
         """Whether every planned trial finished."""
-        return len(self.trials) == self.config.trials * len(self.config.controllers)
+        return len(self.trials) == self.config.trials * len(self.config.labels)
 
 
 def run_bench(
@@ -710,9 +824,27 @@ def run_bench(
         BenchInterruptedError: a worker process died.
         NotAvailableError: ``executor="ray"`` without Ray installed.
     """
+    import tempfile
+
+    with contextlib.ExitStack() as stack:
+        rows = None
+        if config.policies:  # their files: in the output, or for this call only
+            folder = (
+                Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="handoverkit-")))
+                if config.out_dir is None
+                else Path(config.out_dir) / "policies"
+            )
+            rows = _policy_rows(config, folder)
+            if config.out_dir is not None:
+                (Path(config.out_dir) / RECORDED_TRIALS).mkdir(parents=True, exist_ok=True)
+        return _run_plan(config, plan(config, rows=rows), progress, runner)
+
+
+def _run_plan(
+    config: BenchConfig, specs: list[TrialSpec], progress: bool, runner: TrialRunner
+) -> BenchResult:
     from handoverkit.runner import write_json_atomic
 
-    specs = plan(config)
     path = None
     done: dict[tuple[str, int], dict[str, Any]] = {}
     if config.out_dir is not None:
@@ -725,7 +857,7 @@ def run_bench(
             done = _resume(path, config, specs)
         write_json_atomic(_document(config, specs, done), path)
     resumed = len(done)
-    todo = [s for s in specs if (s.controller, s.index) not in done]
+    todo = [s for s in specs if (s.label, s.index) not in done]
     bar = None
     if progress and todo:
         from handoverkit.progress import SimProgress
@@ -758,7 +890,27 @@ def run_bench(
             doc["aggregates"], path.parent / COMPARISON_FILE, records=doc["trials"],
             title=_figure_title(config),
         )  # fmt: skip
+        if config.policies:
+            result.files.update(_policy_figures(specs, path.parent))
     return result
+
+
+def _policy_figures(specs: Sequence[TrialSpec], out_dir: Path) -> dict[str, Path]:
+    """Seed 001 Fig. 5 and Fig. 7 from the recorded first trial of each row."""
+    from handoverkit.learning.compare import plot_external_force, plot_hand_x
+    from handoverkit.recording import read_trial
+
+    trials = {
+        s.label: read_trial(s.record_path)
+        for s in specs
+        if s.record_path is not None and Path(s.record_path).is_file()
+    }
+    if not trials:
+        return {}
+    return {
+        "hand_x": plot_hand_x(trials, out_dir / "hand_x.png"),
+        "external_force": plot_external_force(trials, out_dir / "external_force.png"),
+    }
 
 
 def _figure_title(config: BenchConfig) -> str:
@@ -829,7 +981,7 @@ def plot_comparison(
             values = [
                 r["metrics"][key]
                 for r in records
-                if r["controller"] == name and r["status"] == "ok"
+                if _label(r) == name and r["status"] == "ok"
                 and r["metrics"].get("success") is True and _is_number(r["metrics"].get(key))
             ]  # fmt: skip
             if values:

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from handoverkit import __version__
-from handoverkit.errors import HandoverError, NotAvailableError
+from handoverkit.errors import ConfigError, HandoverError, NotAvailableError
 
 # Threaded BLAS on 6x7 matrices is slower than single-threaded (DESIGN.md);
 # set before numpy is imported by the library modules below.
@@ -86,15 +86,25 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
             "kind, mean, std and median of the main metrics over successful trials). "
             "With --out, writes DIR/bench.json after every finished trial (running the "
             "same command again resumes) and DIR/comparison.png (bars with error bars "
-            "per metric and controller)."
+            "per metric and controller). 'bench r2r' without --controllers compares "
+            "seed 001's policies instead (Table 2): demo, base, s1 and s2 (the learned "
+            "policies shipped in the package, or --policy s1=FILE), with Fig. 5 and 7."
         ),
     )
     p.add_argument("scenario", help="scenario name (see 'handoverkit list')")
     p.add_argument(
         "--controllers",
         default=None,
-        help="comma-separated controller names (default: threshold; 'none', the only one, for h2h)",
+        help=(
+            "comma-separated controller names (default: threshold; 'none', the only one, "
+            "for h2h; for r2r: the policies below)"
+        ),
     )
+    p.add_argument(
+        "--policy", action="append", default=None, metavar="LABEL[=FILE]",
+        help="r2r: a row of seed 001's Table 2 (default rows demo, base, s1, s2, with the "
+        "packaged policies); LABEL=FILE runs that policy file (from 'learn r2r') as that row",
+    )  # fmt: skip
     p.add_argument("--trials", type=int, default=20, help="trials per controller (default: 20)")
     p.add_argument("--seed", type=int, default=0, help="bench seed (default: 0)")
     p.add_argument(
@@ -118,6 +128,44 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the aggregates as JSON on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_bench)
+
+
+def _add_demos(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demos",
+        help="record simulated human-human handover demonstrations (seed 000 IV)",
+        description=(
+            "Record TRIALS handovers between two simulated people, each pair drawn anew "
+            "from its seed (derived from --seed and the trial index as in 'bench'; "
+            "'handoverkit run h2h --object OBJECT --seed SEED' reproduces one), on a "
+            "process pool. Writes DIR/demo-<index>.mcap per trial (every signal, plus the "
+            "ground-truth load shares and internal wrench) and DIR/demos.json, the index "
+            "(file, seed, direction, hold, success) rewritten after every finished trial: "
+            "running the same command again skips the finished trials and records the "
+            "rest. Failed handovers are kept but marked; learning uses the successful "
+            "ones. The scene records one direction (+x) and the vertical hold only; see "
+            "handoverkit.learning.demos for why."
+        ),
+    )
+    p.add_argument(
+        "--pairing", choices=["h2h"], default="h2h",
+        help="who hands over: two simulated people (default: h2h)",
+    )  # fmt: skip
+    p.add_argument(
+        "--object", dest="object_name", default="handle",
+        help="object name from the registry (default: handle, seed 000's two-handle object)",
+    )  # fmt: skip
+    p.add_argument("--trials", type=int, default=25, help="trials to record (default: 25)")
+    p.add_argument("--seed", type=int, default=0, help="recording seed (default: 0)")
+    p.add_argument(
+        "--workers", type=int, default=None, help="parallel trials (default: the CPU count)"
+    )
+    p.add_argument("--human-profile", default="nominal", help="profile both people are drawn from")
+    p.add_argument("--config", type=Path, default=None, help="TOML file overriding any parameter")
+    p.add_argument("--out", type=Path, required=True, help="output folder (files, demos.json)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_demos)
 
 
 def _add_learn(sub: argparse._SubParsersAction) -> None:
@@ -169,9 +217,10 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"handoverkit {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="{run,bench,learn,list}")
+    sub = parser.add_subparsers(dest="command", metavar="{run,bench,demos,learn,list}")
     _add_run(sub)
     _add_bench(sub)
+    _add_demos(sub)
     _add_learn(sub)
     _add_list(sub)
     return parser
@@ -210,6 +259,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from handoverkit.bench import BenchConfig, run_bench, summary_tables
+    from handoverkit.learning.compare import POLICY_ROWS, parse_policy_choices, table2
     from handoverkit.runner import shelf_placements
 
     overrides = {
@@ -217,9 +267,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         "human_profile": args.human_profile,
         "shelf": args.shelf,
     }
+    controllers = tuple(c.strip() for c in (args.controllers or "").split(",") if c.strip())
+    policies: dict[str, str | None] = {}
+    if args.scenario == "r2r" and not controllers:
+        policies = dict.fromkeys(POLICY_ROWS)
+        policies.update(parse_policy_choices(args.policy or ()))
+    elif args.policy:
+        raise ConfigError("--policy: policies are compared in 'bench r2r' without --controllers")
     config = BenchConfig(
         scenario=args.scenario,
-        controllers=tuple(c.strip() for c in (args.controllers or "").split(",") if c.strip()),
+        controllers=controllers,
+        policies=policies,
         trials=args.trials,
         seed=args.seed,
         workers=args.workers,
@@ -244,7 +302,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     console = Console()
-    for table in summary_tables(result):
+    tables = [table2(result.aggregates)] if config.policies else summary_tables(result)
+    for table in tables:
         console.print(table)
     for name, (placed, n) in shelf_placements(result.trials).items():
         console.print(f"{name}: placed on the shelf in {placed}/{n} trials")
@@ -252,6 +311,49 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         console.print(f"resumed {result.resumed} finished trials, ran {result.ran}")
     for name, path in result.files.items():
         console.print(f"wrote {name}: {path}")
+    return EXIT_OK
+
+
+def _cmd_demos(args: argparse.Namespace) -> int:
+    from handoverkit.learning.demos import DemoConfig, record_demos
+
+    config = DemoConfig(
+        out_dir=args.out,
+        pairing=args.pairing,
+        object=args.object_name,
+        trials=args.trials,
+        seed=args.seed,
+        workers=args.workers,
+        human_profile=args.human_profile,
+        config_path=args.config,
+    )
+    try:
+        result = record_demos(config, progress=not (args.quiet or args.json))
+    except KeyboardInterrupt:
+        print(
+            f"handoverkit: {args.out / 'demos.json'} keeps the finished trials; "
+            "run the same command again to resume",
+            file=sys.stderr,
+        )
+        raise
+    summary = result.summary
+    if args.json:
+        print(json.dumps(summary, indent=2, sort_keys=True, allow_nan=False))
+        return EXIT_OK
+    from rich.console import Console
+
+    console = Console()
+    failures = ", ".join(f"{k} {v}" for k, v in summary["failures"].items() if v)
+    console.print(
+        f"demos {config.pairing} ({config.object}): {summary['successes']}/{summary['recorded']} "
+        f"handovers succeeded" + (f"; failed: {failures}" if failures else ""),
+        markup=False,
+        highlight=False,
+        soft_wrap=True,
+    )
+    if result.resumed:
+        console.print(f"resumed {result.resumed} finished trials, ran {result.ran}")
+    console.print(f"wrote index: {result.path}", markup=False, highlight=False, soft_wrap=True)
     return EXIT_OK
 
 

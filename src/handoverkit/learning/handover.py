@@ -59,6 +59,7 @@ from handoverkit.errors import ConfigError
 
 __all__ = ["LearnConfig", "LearnResult", "learn", "rollout"]
 
+_TERMS = ("failure", "speed", "time", "wrench", "torque")  # eq. 18's, in order
 _FAILED_COST = 2.0  # a roll-out that raised: worse than any failed handover (<= ~1.4)
 
 
@@ -131,7 +132,8 @@ def rollout(job: dict[str, Any]) -> dict[str, Any]:
     t_r, t_g after "go"); an exception becomes a roll-out scored
     :data:`_FAILED_COST` with its message.
     """
-    from handoverkit.learning.cost import CostReferences, rollout_cost
+    from handoverkit.learning.compare import table2_metrics
+    from handoverkit.learning.cost import CostReferences
     from handoverkit.learning.policy import HandoverPolicy, decode, save_policy
     from handoverkit.runner import RunOptions, run
 
@@ -150,24 +152,17 @@ def rollout(job: dict[str, Any]) -> dict[str, Any]:
             }
             res = run(RunOptions(scenario="r2r", overrides=overrides, progress=False))
         assert res.trial is not None
-        refs = CostReferences.from_dict(job["refs"])
-        cost, parts = rollout_cost(res.trial, res.metrics, policy.s_f, refs)
-        t_go = float(res.trial.meta["t_go_s"])
-        m = res.metrics
-
-        def after_go(key: str) -> float | None:
-            v = m.get(key)
-            return None if v is None else float(v) - t_go
-
+        row = table2_metrics(
+            res.trial, res.metrics, policy.s_f, CostReferences.from_dict(job["refs"])
+        )
         return {
-            "cost": cost,
-            "terms": parts,
-            "success": bool(m.get("success")),
-            "failure": m.get("failure"),
-            "t_total_s": m.get("total_time_s"),
-            "t_r_s": after_go("receiver_grasp_time_s"),
-            "t_g_s": after_go("giver_release_time_s"),
-            "s_f": policy.s_f,
+            "cost": row["cost_total"],
+            "terms": {
+                k: row[f"cost_{k}"] for k in ("failure", "speed", "time", "wrench", "torque")
+            },
+            "success": bool(res.metrics.get("success")),
+            "failure": res.metrics.get("failure"),
+            **{k: row[k] for k in ("t_total_s", "t_r_s", "t_g_s", "s_f")},
             "error": None,
         }
     except Exception as exc:  # a broken roll-out must not stop the learning
@@ -183,13 +178,13 @@ def _pool(workers: int) -> Iterator[Any]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    from handoverkit.bench import _init_worker, _worker_env
+    from handoverkit.workers import init_worker, worker_env
 
-    with _worker_env():
+    with worker_env():
         pool = ProcessPoolExecutor(
             max_workers=workers,
             mp_context=multiprocessing.get_context("spawn"),
-            initializer=_init_worker,
+            initializer=init_worker,
         )
     try:
         yield pool

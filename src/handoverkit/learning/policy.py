@@ -123,10 +123,12 @@ __all__ = [
     "STRATEGIES",
     "ArmPolicy",
     "HandoverPolicy",
+    "base_policy",
     "decode",
     "default_policy",
     "demonstration_trial",
     "encode",
+    "grip_switch_time",
     "load_policy",
     "policy_bounds",
     "policy_from_demonstration",
@@ -289,6 +291,28 @@ def with_speed(policy: HandoverPolicy, s_f: float, *, scale_times: bool = True) 
     return dataclasses.replace(
         policy, s_f=float(s_f), t_r_s=policy.t_r_s * ratio, t_g_s=policy.t_g_s * ratio
     )
+
+
+def base_policy(demonstration: HandoverPolicy, s_f: float) -> HandoverPolicy:
+    """Seed 001's "Base": the demonstration accelerated to ``s_f``, its hands triggered as there.
+
+    Seed 001 sec. 4: "the original demonstrated trajectory is accelerated to
+    the same speed as that of the policy obtained with strategy S1. As soon as
+    the robot arm reaches the handover position, it triggers the grasping
+    action of the receiver. Then, the giver releases the object after the
+    receiver fully grasps it." The arms run ``s_f`` times faster, so the
+    receiver's grasp comes at the same point of the path, ``t_r / s_f``; the
+    hand takes as long to close as in the demonstration, so the giver releases
+    the demonstration's gap ``t_g - t_r`` (0.805 s) after it, in seconds, not
+    scaled (the seed's Table 2 has 0.805 s in the demonstration and 0.788 s in
+    Base). :func:`with_speed` scales both times instead.
+
+    Raises:
+        ConfigError: ``s_f`` not a finite number > 0.
+    """
+    fast = with_speed(demonstration, s_f)
+    gap = demonstration.t_g_s - demonstration.t_r_s
+    return dataclasses.replace(fast, t_g_s=fast.t_r_s + gap)
 
 
 # --------------------------------------------------------------------------- bounds, strategies
@@ -491,17 +515,24 @@ def _script_from_meta(meta: Mapping[str, Any]) -> Any:
     return replace_from_dict(R2RDemoParams(), params, where="controller_params")
 
 
-def _switch_time(trial: Trial, role: str, t_go: float, closes: bool) -> float:
-    """First time after "go" that ``role``'s grip command closes (> 0) or opens (== 0), s."""
+def grip_switch_time(trial: Trial, role: str, t_go: float, closes: bool) -> float:
+    """First time after "go" that ``role``'s grip command closes (> 0) or opens (== 0), s.
+
+    Seed 001's ``t_r`` (``closes``, the receiver) and ``t_g`` (the giver): when
+    a hand is told to act, as its policy says, not when the contact follows.
+
+    Raises:
+        InputError: the trial has no grip command of ``role``, or it never switches.
+    """
     topic = f"/{role}/grip/force_cmd"
     if topic not in trial:
-        raise InputError(f"policy_from_demonstration: the trial has no {topic!r}")
+        raise InputError(f"grip_switch_time: the trial has no {topic!r}")
     t, f = trial.scalar(topic)
     after = t >= t_go - 1e-9
     hit = after & ((f > 0.0) if closes else (f <= 0.0))
     if not np.any(hit):
         what = "closes" if closes else "opens"
-        raise InputError(f"policy_from_demonstration: the {role}'s hand never {what} after 'go'")
+        raise InputError(f"grip_switch_time: the {role}'s hand never {what} after 'go'")
     return float(t[np.argmax(hit)] - t_go)
 
 
@@ -574,8 +605,8 @@ def policy_from_demonstration(
     stiffness: StiffnessProfiles = fit_stiffness_profiles(
         x_lwr, np.full_like(x_lwr, k_p), np.full_like(x_lwr, k_o), N_BASIS_SEED001
     )
-    t_r = round(_switch_time(trial, "receiver", t_go, closes=True), 6)
-    t_g = round(_switch_time(trial, "giver", t_go, closes=False), 6)
+    t_r = round(grip_switch_time(trial, "receiver", t_go, closes=True), 6)
+    t_g = round(grip_switch_time(trial, "giver", t_go, closes=False), 6)
     return HandoverPolicy(
         giver=ArmPolicy(dmps["giver"], stiffness),
         receiver=ArmPolicy(dmps["receiver"], stiffness),

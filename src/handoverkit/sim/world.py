@@ -218,7 +218,10 @@ class World:
         """``meta["parties"]``: role -> the body, its kind, the party's name (a robot's base pose).
 
         A robot's entry also has ``"base"``: its base pose ``[x, y, z, qw, qx,
-        qy, qz]`` in the world (the recording's ``/tf_static``).
+        qy, qz]`` in the world (the recording's ``/tf_static``), and ``"hand"``:
+        the hand's mass, CoM (hand frame), yaw on the flange and TCP offset, what
+        an offline analysis needs to remove the hand's own weight and inertia
+        from the wrist F/T (:func:`handoverkit.learning.cost.external_wrench`).
         """
         out: dict[str, dict[str, Any]] = {}
         for s in (self.giver, self.receiver):
@@ -230,6 +233,13 @@ class World:
             spec = self.scene.spec.body(s.name)
             if isinstance(s.body, RobotBody) and isinstance(spec, RobotBodySpec):
                 entry["base"] = [*map(float, spec.base_pos), *map(float, spec.base_quat)]
+                h = spec.hand
+                entry["hand"] = {  # the robot's own model of its hand (its payload settings)
+                    "mass_kg": float(h.mass_kg),
+                    "com_m": [float(x) for x in h.com_m],
+                    "yaw_rad": float(h.yaw_rad),
+                    "tcp_z_m": float(h.tcp_z_m),
+                }
             out[s.role.value] = entry
         return out
 

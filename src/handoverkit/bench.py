@@ -47,7 +47,6 @@ imports and compiled kernels load once per worker, not once per trial.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
 import time
@@ -65,7 +64,15 @@ from handoverkit.errors import (
     MissingFileError,
     NotAvailableError,
 )
-from handoverkit.workers import WORKER_ENV, init_worker, worker_env
+from handoverkit.workers import (
+    SEED_RULE,
+    WORKER_ENV,
+    config_hash,
+    deep_merge,
+    init_worker,
+    trial_seed,
+    worker_env,
+)
 
 if TYPE_CHECKING:
     from handoverkit.runner import RunOptions
@@ -96,9 +103,6 @@ TABLE_METRICS: tuple[tuple[str, str], ...] = (
     ("peak_wrist_force_N", "peak wrist force, N"),
 )
 """The metrics of the summary table and the comparison figure, with their labels."""
-
-SEED_RULE = "numpy.random.SeedSequence(bench_seed, spawn_key=(index,)).generate_state(1)[0]"
-"""How a trial's seed derives from the bench seed and the trial index (recorded in bench.json)."""
 
 
 # --------------------------------------------------------------------------- config
@@ -319,23 +323,6 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
     return metrics
 
 
-def trial_seed(seed: int, index: int) -> int:
-    """The seed of trial ``index`` of a bench with seed ``seed`` (see :data:`SEED_RULE`).
-
-    The same for every controller, independent of the number of trials, and
-    equal to ``SeedSequence(seed).spawn(n)[index]``'s first 32-bit word, so
-    benches with different seeds do not share trials.
-    """
-    seq = np.random.SeedSequence(int(seed), spawn_key=(int(index),))
-    return int(seq.generate_state(1, dtype=np.uint32)[0])
-
-
-def config_hash(overrides: Mapping[str, Any]) -> str:
-    """A short hash (16 hex digits) of the overrides as canonical JSON."""
-    text = json.dumps(overrides, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
 def effective_overrides(config: BenchConfig) -> dict[str, Any]:
     """The TOML file's table (less scenario, seed, controller), then ``config.overrides``.
 
@@ -357,8 +344,8 @@ def effective_overrides(config: BenchConfig) -> dict[str, Any]:
     if config.policies:  # under the file: a policy bench runs the learning's roll-outs
         from handoverkit.learning.compare import BENCH_OVERRIDES
 
-        table = _deep_merge(BENCH_OVERRIDES, table)
-    merged = _deep_merge(table, dict(config.overrides))
+        table = deep_merge(BENCH_OVERRIDES, table)
+    merged = deep_merge(table, dict(config.overrides))
     for name in config.controllers:
         spec = TrialSpec(config.scenario, name, 0, 0, merged, "")
         build_config(spec.run_options())
@@ -373,16 +360,6 @@ def _policy_rows(config: BenchConfig, folder: Path) -> dict[str, Any]:
     from handoverkit.learning.compare import resolve_policies
 
     return resolve_policies(config.policies, folder)
-
-
-def _deep_merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in extra.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = _deep_merge(out[key], value)
-        else:
-            out[key] = value
-    return out
 
 
 def plan(

@@ -65,3 +65,25 @@ def test_the_search_runs_the_hand_times_in_demonstration_time():
     fixed = handover._to_policy(handover._search_constraint("S1", lo, hi)(z))
     assert fixed[i_g] - fixed[i_r] == pytest.approx(0.5)  # S1 in seconds after "go"
     assert handover._search_constraint("S2", lo, hi)(z)[i_g] == 4.2
+
+
+def test_rollouts_map_in_order_on_every_executor():
+    jobs = [3, -1, 4, -1, -5, 9, -2]  # json.dumps: a Python function every worker imports
+    with handover.rollout_map("process", 1) as map_:
+        assert map_(json.dumps, jobs) == [str(x) for x in jobs]
+    with handover.rollout_map("process", 2) as map_:
+        assert map_(json.dumps, jobs) == [str(x) for x in jobs]
+    with pytest.raises(ConfigError, match="valid executors"):
+        with handover.rollout_map("dask", 2):
+            pass
+    with pytest.raises(ConfigError, match="executor"):
+        LearnConfig(executor="dask")
+    ray = pytest.importorskip("ray")
+    ray.init(
+        num_cpus=1, object_store_memory=100 * 2**20, include_dashboard=False, log_to_driver=False
+    )
+    try:
+        with handover.rollout_map("ray", 2) as map_:
+            assert map_(json.dumps, jobs) == [str(x) for x in jobs]
+    finally:
+        ray.shutdown()

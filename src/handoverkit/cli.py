@@ -187,6 +187,11 @@ def _add_learn(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--object", dest="object_name", default="hammer")
     p.add_argument("--workers", type=int, default=None, help="parallel roll-outs (default: CPUs)")
+    p.add_argument(
+        "--executor", choices=["process", "ray"], default="process",
+        help="roll-outs on a local process pool (default) or a Ray cluster "
+        "(needs handoverkit[distributed])",
+    )  # fmt: skip
     p.add_argument("--updates", type=int, default=20, help="N_max (seed 001 Table 1: 20)")
     p.add_argument("--rollouts", type=int, default=12, help="K (seed 001 Table 1: 12)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
@@ -372,6 +377,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         seed=args.seed,
         object=args.object_name,
         workers=args.workers,
+        executor=args.executor,
         max_updates=args.updates,
         n_rollouts=args.rollouts,
         n_reused=min(2, max(args.rollouts - 1, 0)),

@@ -13,7 +13,7 @@
    >= t_r + 0.5`` s; S2: none);
 3. every roll-out is a simulated ``r2r`` trial run by ``dmp-policy``, scored
    by eq. 18; the K roll-outs of an update run in parallel on a local process
-   pool (one worker per core by default);
+   pool (one worker per core by default) or on Ray (:func:`rollout_map`);
 4. PI^BB (:func:`~handoverkit.learning.pibb.minimize`, K = 12, mu = 2,
    N_max = 20, gamma = 0.8) until the costs of an update span less than
    0.03 (seed 001 footnote 3) or N_max; CMA-ES at the same budget is the
@@ -57,7 +57,7 @@ import numpy as np
 
 from handoverkit.errors import ConfigError
 
-__all__ = ["LearnConfig", "LearnResult", "learn", "rollout"]
+__all__ = ["EXECUTORS", "LearnConfig", "LearnResult", "learn", "rollout", "rollout_map"]
 
 _TERMS = ("failure", "speed", "time", "wrench", "torque")  # eq. 18's, in order
 _FAILED_COST = 2.0  # a roll-out that raised: worse than any failed handover (<= ~1.4)
@@ -74,6 +74,7 @@ class LearnConfig:
             optimiser's draws.
         object: the object handed over (seed 001: the 0.3 kg hammer).
         workers: roll-outs run in parallel; ``None``: one per CPU.
+        executor: ``"process"`` (a local pool) or ``"ray"`` (:func:`rollout_map`).
         max_updates: ``N_max`` (Table 1: 20).
         n_rollouts: ``K`` (Table 1: 12).
         n_reused: ``mu`` (Table 1: 2).
@@ -86,6 +87,7 @@ class LearnConfig:
     seed: int = 0
     object: str = "hammer"
     workers: int | None = None
+    executor: str = "process"
     max_updates: int = 20
     n_rollouts: int = 12
     n_reused: int = 2
@@ -95,6 +97,10 @@ class LearnConfig:
     def __post_init__(self) -> None:
         if self.strategy not in ("S1", "S2"):
             raise ConfigError(f"strategy: expected 'S1' or 'S2', got {self.strategy!r}")
+        if self.executor not in EXECUTORS:
+            raise ConfigError(
+                f"executor: unknown {self.executor!r}; valid executors are {list(EXECUTORS)}"
+            )
         if self.optimiser not in ("pibb", "cmaes"):
             raise ConfigError(f"optimiser: expected 'pibb' or 'cmaes', got {self.optimiser!r}")
         for name in ("seed", "max_updates", "n_rollouts", "n_reused"):
@@ -169,11 +175,32 @@ def rollout(job: dict[str, Any]) -> dict[str, Any]:
         return {"cost": _FAILED_COST, "error": f"{type(exc).__name__}: {exc}", "success": False}
 
 
+EXECUTORS = ("process", "ray")
+"""Where a learning update's roll-outs run: a local process pool, or a Ray cluster."""
+
+
 @contextlib.contextmanager
-def _pool(workers: int) -> Iterator[Any]:
-    """A process pool (spawn, one BLAS thread each), or ``None`` for one worker."""
+def rollout_map(
+    executor: str, workers: int
+) -> Iterator[Callable[[Callable[[Any], Any], list[Any]], list[Any]]]:
+    """``map(fn, jobs) -> results`` (in order) over a process pool, Ray, or this process.
+
+    ``"process"``: a pool of ``workers`` spawned processes (one BLAS thread
+    each, :mod:`handoverkit.workers`), or this process for one worker;
+    ``"ray"``: one Ray task per job (``ray.init()`` unless Ray is already
+    initialised: ``RAY_ADDRESS`` names a cluster), at most ``workers`` at a time.
+
+    Raises:
+        ConfigError: an unknown executor.
+        NotAvailableError: ``"ray"`` without Ray installed.
+    """
+    if executor not in EXECUTORS:
+        raise ConfigError(f"executor: unknown {executor!r}; valid executors are {list(EXECUTORS)}")
+    if executor == "ray":
+        yield _ray_map(workers)
+        return
     if workers <= 1:
-        yield None
+        yield lambda fn, jobs: [fn(j) for j in jobs]
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
@@ -187,9 +214,41 @@ def _pool(workers: int) -> Iterator[Any]:
             initializer=init_worker,
         )
     try:
-        yield pool
+        yield lambda fn, jobs: list(pool.map(fn, jobs))
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _ray_map(workers: int) -> Callable[[Callable[[Any], Any], list[Any]], list[Any]]:
+    try:
+        import ray
+    except ImportError:
+        from handoverkit.errors import NotAvailableError
+
+        raise NotAvailableError(
+            "executor 'ray' needs Ray: pip install 'handoverkit[distributed]'"
+        ) from None
+    from handoverkit.workers import WORKER_ENV
+
+    if not ray.is_initialized():
+        ray.init()
+    remotes: dict[Any, Any] = {}
+
+    def map_(fn: Callable[[Any], Any], jobs: list[Any]) -> list[Any]:
+        if fn not in remotes:
+            remotes[fn] = ray.remote(num_cpus=1, runtime_env={"env_vars": dict(WORKER_ENV)})(fn)
+        remote, out = remotes[fn], [None] * len(jobs)
+        pending: dict[Any, int] = {}
+        queue = list(enumerate(jobs))[::-1]
+        while queue or pending:
+            while queue and len(pending) < max(1, workers):
+                i, job = queue.pop()
+                pending[remote.remote(job)] = i
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            out[pending.pop(ready[0])] = ray.get(ready[0])
+        return out
+
+    return map_
 
 
 def _time_indices() -> tuple[int, int, int]:
@@ -292,14 +351,12 @@ def learn(
             config.max_updates, description=f"learn r2r {config.strategy}", unit="updates"
         )
 
-    with _pool(workers) as pool:
+    with rollout_map(config.executor, workers) as map_:
 
         def evaluate(samples: list[np.ndarray]) -> list[float]:
             xs = [constraint(x) if config.optimiser == "cmaes" else x for x in samples]
             jobs = [{**job, "xi": _to_policy(x).tolist()} for x in xs]
-            results = (
-                list(pool.map(rollout, jobs)) if pool is not None else [rollout(j) for j in jobs]
-            )
+            results = map_(rollout, jobs)
             records.append(results)
             if bar is not None:
                 bar.update(1)

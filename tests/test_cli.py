@@ -34,12 +34,16 @@ def test_version(capsys):
     assert __version__ in capsys.readouterr().out
 
 
-def test_not_yet_available_is_exit_2_without_a_result(tmp_path, capsys):
+def test_learn_fluid_without_demonstrations_is_exit_2_without_a_result(tmp_path, capsys):
     assert main(["learn", "fluid", "--out", str(tmp_path / "m")]) == 2
     captured = capsys.readouterr()
-    assert "not implemented yet" in captured.err
+    assert "--demos" in captured.err
     assert captured.out == ""
     assert "Traceback" not in captured.err
+    argv = ["learn", "fluid", "--demos", str(tmp_path / "none"), "--out", str(tmp_path), "--quiet"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "does not exist" in err and err.count("\n") == 1  # a missing folder: one line
 
 
 def test_errors_are_one_line_and_exit_2(tmp_path, capsys):

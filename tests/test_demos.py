@@ -642,3 +642,11 @@ def test_real_h2h_recording_through_the_cli_resumes_and_loads(tmp_path, capsys):
         assert np.linalg.norm(demo.p_giver[i]) < 1e-12
         assert 0.05 < demo.alpha_g[i] <= 1.0  # the hands are closest while both hold it
         assert demo.u_int_known and np.abs(demo.u_int[:, :3]).max() > 0.01
+    # ... and learn from them: the model file reads back, with its figure beside it.
+    from handoverkit.motion.cds import load_fluid_model
+
+    model_path = tmp_path / "model.json"
+    assert main(["learn", "fluid", "--demos", str(out), "--out", str(model_path), "--quiet"]) == 0
+    assert f"learned from {len(loaded)} demonstrations" in capsys.readouterr().out
+    load_fluid_model(model_path).giver_ds()
+    assert model_path.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from handoverkit import __version__
-from handoverkit.errors import ConfigError, HandoverError, NotAvailableError
+from handoverkit.errors import ConfigError, HandoverError
 
 # Threaded BLAS on 6x7 matrices is slower than single-threaded (DESIGN.md);
 # set before numpy is imported by the library modules below.
@@ -171,14 +171,17 @@ def _add_demos(sub: argparse._SubParsersAction) -> None:
 def _add_learn(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "learn",
-        help="learn a skill: seed 001's r2r handover policy (PI^BB); the fluid controller later",
+        help="learn a skill: seed 001's r2r handover policy (PI^BB) or seed 000's fluid model",
         description=(
             "learn r2r: seed 001's dynamic robot-to-robot handover. The r2r-demo "
             "demonstration is fitted into the 41-number policy (DMPs, LWR stiffness, "
             "t_r, t_g, s_f) and improved by PI^BB (or CMA-ES) on simulated roll-outs "
             "scored by eq. 18; writes policy.json, learning.png, learning.json and a "
-            "checkpoint after every update (the same command resumes). learn fluid "
-            "(seed 000's GMM/GMR dynamics) is not available yet."
+            "checkpoint after every update (the same command resumes). learn fluid: seed "
+            "000's coupled dynamical systems (GMM/GMR, eq. 8-10) from the demonstrations "
+            "of 'handoverkit demos'; every fifth demonstration is held out first to report "
+            "the reproduction error, then the model is fitted on all and written as JSON "
+            "with a figure beside it."
         ),
     )
     p.add_argument("method", choices=["r2r", "fluid"], help="what to learn")
@@ -194,7 +197,14 @@ def _add_learn(sub: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     p.add_argument("--updates", type=int, default=20, help="N_max (seed 001 Table 1: 20)")
     p.add_argument("--rollouts", type=int, default=12, help="K (seed 001 Table 1: 12)")
-    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument(
+        "--demos", type=Path, default=None,
+        help="fluid: the demonstrations' folder ('handoverkit demos --out DIR')",
+    )  # fmt: skip
+    p.add_argument(
+        "--out", type=Path, required=True,
+        help="output folder (fluid: a folder, or the model's .json file)",
+    )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_learn)
 
@@ -364,9 +374,7 @@ def _cmd_demos(args: argparse.Namespace) -> int:
 
 def _cmd_learn(args: argparse.Namespace) -> int:
     if args.method == "fluid":
-        raise NotAvailableError(
-            "'handoverkit learn fluid' is not implemented yet; no result was produced"
-        )
+        return _learn_fluid(args)
     from rich.console import Console
 
     from handoverkit.learning.handover import LearnConfig, learn
@@ -397,6 +405,51 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     console.print(f"{state} after {result.n_updates} updates; best cost {result.cost_best:.4f}")
     for name, path in result.files.items():
         console.print(f"wrote {name}: {path}")
+    return EXIT_OK
+
+
+def _learn_fluid(args: argparse.Namespace) -> int:
+    """``learn fluid``: seed 000's coupled dynamical systems from a folder of demonstrations."""
+    from rich.console import Console
+
+    from handoverkit.learning.demos import load_demos, process
+    from handoverkit.learning.fluid import fit_fluid_model, holdout_error, learn_fluid
+    from handoverkit.motion.cds import load_fluid_model
+
+    if args.demos is None:
+        raise ConfigError(
+            "learn fluid: --demos DIR is required (a folder recorded by 'handoverkit demos', "
+            "or with a demos.json index)"
+        )
+    out = Path(args.out)
+    if out.suffix != ".json":  # a folder: the model goes inside it
+        out.mkdir(parents=True, exist_ok=True)
+        out = out / "model.json"
+    console = Console(stderr=True)
+    if not args.quiet:
+        console.print(
+            f"reading the demonstrations in {args.demos} ...", markup=False, soft_wrap=True
+        )
+    demos = [process(raw) for raw in load_demos(args.demos)]
+    if not demos:
+        raise ConfigError(f"learn fluid: {args.demos} holds no successful demonstration")
+    held = demos[4::5]  # every fifth, held out of a first fit to measure the reproduction
+    report = None
+    if held and len(demos) > len(held):
+        kept = [d for i, d in enumerate(demos) if i % 5 != 4]
+        report = holdout_error(fit_fluid_model(kept, seed=args.seed), held)
+    path = learn_fluid(demos, out, seed=args.seed, progress=not args.quiet)
+    out_console = Console()
+    out_console.print(f"learned from {len(demos)} demonstrations", markup=False)
+    if report is not None:
+        summary = ", ".join(f"{k} {v:.4g}" for k, v in report.summary().items())
+        out_console.print(
+            f"held out {len(held)} (fitted on the other {len(demos) - len(held)}): {summary}",
+            markup=False, highlight=False,
+        )  # fmt: skip
+    load_fluid_model(path)  # the file reads back
+    out_console.print(f"wrote model: {path}", markup=False, soft_wrap=True)
+    out_console.print(f"wrote figure: {path.with_suffix('.png')}", markup=False, soft_wrap=True)
     return EXIT_OK
 
 

@@ -808,8 +808,9 @@ class TabulatedConditional:
         initial_nodes: nodes of the first grid, >= 2.
 
     Raises:
-        ConfigError: bad domain, dims or tolerance, or a tolerance that
-            ``2**16 + 1`` nodes cannot meet.
+        ConfigError: bad domain, dims or tolerance, or an error above 100
+            ``tol`` with ``2**16 + 1`` nodes (below that, the table is kept and
+            :attr:`max_error` says what it achieved).
     """
 
     def __init__(
@@ -847,16 +848,21 @@ class TabulatedConditional:
             if err <= tol:
                 break
             if 2 * n - 1 > _MAX_TABLE_NODES:
+                # A steep GMR (narrow components) can need more: accept up to a
+                # hundredfold (1 mm, 1 mN at the default), refuse beyond.
+                if err <= 100.0 * tol:
+                    break
                 raise ConfigError(
                     f"TabulatedConditional: {n} nodes over [{lo}, {hi}] leave an error of "
-                    f"{err:.3g} > tol {tol:g}"
+                    f"{err:.3g} > 100 x tol {tol:g}"
                 )
             n = 2 * n - 1
         self.lo, self.hi = float(lo), float(hi)
         self.offset = offset
         """The subtracted ``E[y | hi]`` (zeros unless ``anchor_hi``)."""
         self.max_error = err
-        """Largest midpoint error against the GMR, in the output's unit (<= ``tol``)."""
+        """Largest midpoint error against the GMR, in the output's unit (<= ``tol``, or <= 100
+        ``tol`` where ``2**16 + 1`` nodes cannot meet ``tol``)."""
         self.tol = float(tol)
         self.grid = grid
         self.values = values

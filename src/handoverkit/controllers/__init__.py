@@ -58,10 +58,23 @@ def _dmp_policy(context: ControllerContext, overrides: dict[str, Any]) -> Party:
     return DMPPolicyController(context, params.load_policy(), params)
 
 
+def _fluid(context: ControllerContext, overrides: dict[str, Any]) -> Party:
+    from handoverkit.config import replace_from_dict
+    from handoverkit.controllers.fluid import FluidController, FluidParams
+
+    params = replace_from_dict(FluidParams(), overrides, where="controller_params")
+    return FluidController(context, params.load_model(), params)
+
+
 CONTROLLERS: dict[str, ControllerEntry] = {
     "threshold": ControllerEntry(
         _threshold,
         "seed 000 VI-3 baseline: approach, stop 0.1 m short, open when load share < 0.2",
+    ),
+    "fluid": ControllerEntry(
+        _fluid,
+        "seed 000 V: learned coupled dynamical systems on the load share, phase-less release",
+        scenarios=("r2h", "h2r"),
     ),
     "haptic-fsm": ControllerEntry(
         _haptic_fsm,

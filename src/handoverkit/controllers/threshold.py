@@ -34,9 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from handoverkit.controllers.context import ControllerContext
+from handoverkit.controllers.sensing import RobotSensing
 from handoverkit.errors import ConfigError
-from handoverkit.estimation.handover_pose import HandoverPoseParams, HandoverPosePredictor
-from handoverkit.estimation.load_share import LoadShareEstimator, LoadShareParams
 from handoverkit.motion.target_shaper import TargetShaper
 from handoverkit.party import Command, Observation, Role
 
@@ -185,23 +184,15 @@ class ThresholdController:
         self.role = context.role
         obj = context.object
         self._obj = obj
-        self._predictor = HandoverPosePredictor(HandoverPoseParams(), compiled=compiled)
         hand = context.hand
-        self._estimator = LoadShareEstimator(
-            LoadShareParams(
-                object_mass_kg=float(obj.mass_kg),
-                hand_mass_kg=float(hand.mass_kg),  # HandParams.mass_kg includes the fingers
-                p_ft_hand_com=hand.com_m,
-                p_ft_grasp=(0.0, 0.0, float(hand.tcp_z_m)),
-            ),
-            compiled=compiled,
+        # The load share from the wrist F/T (the hand's and the object's inertial
+        # force removed with the hand's own acceleration) and the partner's
+        # predicted handover point.
+        self._sensing = RobotSensing(
+            context, accel_filter_s=self.params.accel_filter_s, compiled=compiled
         )
+        self._predictor = self._sensing.predictor
         self._stiffness = np.asarray(self.params.stiffness, dtype=float)
-        # The hand's acceleration from its own twist (encoders and kinematics):
-        # the estimator removes the hand's and the object's inertial force with
-        # it, so moving with the object does not read as a change of load.
-        dt = float(context.dt_s)
-        self._accel_gain = dt / (self.params.accel_filter_s + dt)
         self._weight_N = context.weight_N  # m_o g, N
         self._zero6 = np.zeros(6)
         self._dt_s = float(context.dt_s)
@@ -225,24 +216,13 @@ class ThresholdController:
 
     def _reset_state(self) -> None:
         self.phase = "calibrate"
-        self._twist_last: list[float] | None = None
-        self._accel_f = [0.0] * 6
-        self._cal: list[np.ndarray] = []
-        self._cal_q: np.ndarray | None = None
-        self._t_last: float | None = None
-        self._calibrating = False
-        self._calibrated = False
-        self._alpha = 1.0 if self.role is Role.GIVER else 0.0
+        self._sensing.reset()
         self._t_phase = 0.0
         self._goal = np.asarray(self.context.start_pos, dtype=float).copy()
-        self._last_partner_stamp = -np.inf
-        self._predicted: np.ndarray | None = None
         self._grip = self.params.grip_force_N if self.role is Role.GIVER else 0.0
-        self._n_bad = 0
         self._t_moving = 0.0
         self._n_retries = 0
         self._final = False
-        self._f_contact = 0.0
         self._goals_key: tuple[np.ndarray, int] | None = None
         self._goals: tuple[np.ndarray, np.ndarray] | None = None
         self._pre_xyz = self._deep_xyz = (0.0, 0.0, 0.0)
@@ -258,55 +238,17 @@ class ThresholdController:
 
     # -- sensing ------------------------------------------------------------
 
-    def _sense(self, obs: Observation) -> None:
-        partner = obs.partner
-        if partner is not None and partner.stamp_s > self._last_partner_stamp:
-            self._last_partner_stamp = partner.stamp_s
-            self._predictor.update(partner.stamp_s, partner.p_world)
-            # Re-predict at the tracker's rate (120 Hz), not at every tick.
-            pred = self._predictor.predict(obs.p_world_ee)
-            self._predicted = np.asarray(pred.p_world, dtype=float)
-        w = obs.wrench_ft
-        if self._calibrating and w is not None and _all_finite(w):
-            self._cal.append(w.copy())
-            self._cal_q = obs.q_world_ft
-            self._t_last = obs.t_s
-        accel = self._hand_acceleration(obs.twist_world_ee)
-        if self._calibrated:
-            est = self._estimator.update(obs.t_s, w, obs.q_world_ft, accel)
-            if est.valid:
-                self._alpha = float(est.alpha)
-                f0, f1, f2 = est.f_world_on_object.tolist()
-                self._f_contact = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
-            else:
-                self._n_bad += 1
+    @property
+    def _alpha(self) -> float:
+        return self._sensing.alpha
 
-    def _hand_acceleration(self, twist: np.ndarray) -> np.ndarray:
-        """The hand acceleration ``[a; omega_dot]`` ``(6,)``: its twist, differenced, low-passed.
+    @property
+    def _f_contact(self) -> float:
+        return self._sensing.f_contact_N
 
-        A first-order low pass (``accel_filter_s``) of the backward difference,
-        on Python floats (a dozen operations; numpy calls would cost more).
-        """
-        v = twist.tolist()
-        last = self._twist_last
-        self._twist_last = v
-        a = self._accel_f
-        if last is not None and all(map(math.isfinite, v)):
-            k, inv_dt = self._accel_gain, 1.0 / self._dt_s
-            for i in range(6):
-                a[i] += k * ((v[i] - last[i]) * inv_dt - a[i])
-        return np.array(a)
-
-    def _finish_calibration(self) -> None:
-        self._calibrating = False
-        if self._cal and self._cal_q is not None:
-            self._estimator.calibrate(
-                np.asarray(self._cal),
-                self._cal_q,
-                object_in_hand=self.role is Role.GIVER,
-                t_end_s=self._t_last,
-            )
-            self._calibrated = True
+    @property
+    def _calibrated(self) -> bool:
+        return self._sensing.calibrated
 
     def _enter(self, phase: str, t: float) -> None:
         self.phase = phase
@@ -317,12 +259,9 @@ class ThresholdController:
     def step(self, obs: Observation) -> Command:
         """One control tick: sense, advance the phase machine, command."""
         t = obs.t_s
-        if "calibrate" in obs.cues:
-            self._calibrating = True
+        self._sensing.update(obs)  # the calibration ends on "go", before this tick's sample
         if "go" in obs.cues:
-            self._finish_calibration()
             self._enter("approach", t)
-        self._sense(obs)
         p = self.params
         if self.role is Role.GIVER:
             self._giver(obs, t, p)
@@ -348,13 +287,13 @@ class ThresholdController:
             signals={
                 "alpha_hat": self._alpha,
                 "f_hand_N": self._f_contact,
-                "ft_bad_samples": float(self._n_bad),
+                "ft_bad_samples": float(self._sensing.n_bad),
             },
         )
 
     def _predicted_partner(self, obs: Observation) -> np.ndarray | None:
         """The predicted handover position of the partner's hand (seed 000 V-C), or None."""
-        return self._predicted
+        return self._sensing.predicted
 
     def _giver(self, obs: Observation, t: float, p: ThresholdParams) -> None:
         if self.phase == "approach":
@@ -477,13 +416,6 @@ class ThresholdController:
             self._goals_key = key
         assert self._goals is not None
         return self._goals
-
-
-def _all_finite(w: np.ndarray) -> bool:
-    """``np.all(np.isfinite(w))``, on Python floats for a vector (a third of the cost)."""
-    if w.ndim == 1:
-        return all(map(math.isfinite, w.tolist()))
-    return bool(np.all(np.isfinite(w)))
 
 
 def _norm(v: np.ndarray) -> float:

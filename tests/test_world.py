@@ -211,7 +211,7 @@ def test_the_threshold_estimator_knows_the_simulated_hand_mass():
     world = _world(ScenarioConfig(scenario="r2h"))
     body = world.scene.bodies["robot"]
     controller = world.seats["robot"].party
-    assumed = controller._estimator.params.hand_mass_kg
+    assumed = controller._sensing.estimator.params.hand_mass_kg
     assert assumed == pytest.approx(body.arm.hand_mass_kg, rel=1e-9)
 
 

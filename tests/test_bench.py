@@ -427,6 +427,10 @@ def test_real_trials_through_the_pool_are_reproducible_by_run(tmp_path):
             assert again[key] == value, key
     assert result.trials[0]["metrics"]["passing_time_s"] != rec["metrics"]["passing_time_s"]
     assert (tmp_path / "b" / "comparison.png").read_bytes()[:8] == PNG_MAGIC
+    # The first trial of each controller is kept as MCAP and drawn (seed 000 Fig. 10).
+    assert sorted(p.name for p in (tmp_path / "b" / "trials").iterdir()) == ["threshold-0.mcap"]
+    assert result.files["timeline_threshold"].read_bytes()[:8] == PNG_MAGIC
+    assert plan(cfg)[1].record_path is None
 
 
 def test_ray_executor_runs_a_real_trial(tmp_path):

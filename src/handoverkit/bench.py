@@ -138,10 +138,13 @@ class BenchConfig:
             comparison rows, label -> policy file or ``None`` for the row's
             default (:func:`handoverkit.learning.compare.resolve_policies`:
             ``demo``, ``base``, ``s1``, ``s2``). Each trial is then also scored
-            by :func:`~handoverkit.learning.compare.table2_metrics`, the first
-            trial of each row is recorded to ``trials/<label>-0.mcap`` and the
+            by :func:`~handoverkit.learning.compare.table2_metrics` and the
             figures ``hand_x.png`` (Fig. 5) and ``external_force.png`` (Fig. 7)
-            are drawn from them.
+            are drawn from the recorded first trials.
+
+    With ``out_dir``, the first trial of every row is recorded to
+    ``trials/<row>-0.mcap`` and drawn as ``timeline_<row>.png`` (like seed 000
+    Fig. 10).
     """
 
     scenario: str = "r2h"
@@ -353,7 +356,7 @@ def effective_overrides(config: BenchConfig) -> dict[str, Any]:
 
 
 RECORDED_TRIALS = "trials"
-"""The folder of a policy bench's recorded trials (``<label>-0.mcap``), under ``out_dir``."""
+"""The folder of a bench's recorded trials under ``out_dir``: each row's first, ``<row>-0.mcap``."""
 
 
 def _policy_rows(config: BenchConfig, folder: Path) -> dict[str, Any]:
@@ -380,10 +383,19 @@ def plan(
         ConfigError: a policy bench without its rows.
     """
     merged = effective_overrides(config) if overrides is None else dict(overrides)
+    folder = None if config.out_dir is None else Path(config.out_dir) / RECORDED_TRIALS
     if not config.policies:
         digest = config_hash(merged)
         return [
-            TrialSpec(config.scenario, name, i, trial_seed(config.seed, i), merged, digest)
+            TrialSpec(
+                config.scenario,
+                name,
+                i,
+                trial_seed(config.seed, i),
+                merged,
+                digest,
+                record_path=None if folder is None or i else str(folder / f"{name}-{i}.mcap"),
+            )
             for i in range(config.trials)
             for name in config.controllers
         ]
@@ -392,7 +404,6 @@ def plan(
     digest = config_hash(
         {**merged, "policies": {k: [r.controller, r.digest, r.s_f] for k, r in rows.items()}}
     )
-    folder = None if config.out_dir is None else Path(config.out_dir) / RECORDED_TRIALS
     return [
         TrialSpec(
             config.scenario,
@@ -812,8 +823,8 @@ def run_bench(
                 else Path(config.out_dir) / "policies"
             )
             rows = _policy_rows(config, folder)
-            if config.out_dir is not None:
-                (Path(config.out_dir) / RECORDED_TRIALS).mkdir(parents=True, exist_ok=True)
+        if config.out_dir is not None:
+            (Path(config.out_dir) / RECORDED_TRIALS).mkdir(parents=True, exist_ok=True)
         return _run_plan(config, plan(config, rows=rows), progress, runner)
 
 
@@ -867,14 +878,16 @@ def _run_plan(
             doc["aggregates"], path.parent / COMPARISON_FILE, records=doc["trials"],
             title=_figure_title(config),
         )  # fmt: skip
-        if config.policies:
-            result.files.update(_policy_figures(specs, path.parent))
+        result.files.update(_recorded_figures(config, specs, path.parent))
     return result
 
 
-def _policy_figures(specs: Sequence[TrialSpec], out_dir: Path) -> dict[str, Path]:
-    """Seed 001 Fig. 5 and Fig. 7 from the recorded first trial of each row."""
-    from handoverkit.learning.compare import plot_external_force, plot_hand_x
+def _recorded_figures(
+    config: BenchConfig, specs: Sequence[TrialSpec], out_dir: Path
+) -> dict[str, Path]:
+    """From the recorded first trial of each row: its timeline (like seed 000 Fig. 10,
+    ``timeline_<row>.png``) and, for a policy bench, seed 001 Fig. 5 and Fig. 7."""
+    from handoverkit.plots import plot_timeline
     from handoverkit.recording import read_trial
 
     trials = {
@@ -882,12 +895,16 @@ def _policy_figures(specs: Sequence[TrialSpec], out_dir: Path) -> dict[str, Path
         for s in specs
         if s.record_path is not None and Path(s.record_path).is_file()
     }
-    if not trials:
-        return {}
-    return {
-        "hand_x": plot_hand_x(trials, out_dir / "hand_x.png"),
-        "external_force": plot_external_force(trials, out_dir / "external_force.png"),
+    files = {
+        f"timeline_{label}": plot_timeline(trial, out_dir / f"timeline_{label}.png")
+        for label, trial in trials.items()
     }
+    if config.policies and trials:
+        from handoverkit.learning.compare import plot_external_force, plot_hand_x
+
+        files["hand_x"] = plot_hand_x(trials, out_dir / "hand_x.png")
+        files["external_force"] = plot_external_force(trials, out_dir / "external_force.png")
+    return files
 
 
 def _figure_title(config: BenchConfig) -> str:

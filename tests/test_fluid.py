@@ -185,3 +185,22 @@ def test_r2h_hands_over_while_the_arm_still_moves(seed):
     i = int(np.searchsorted(np.asarray(s.t), t[opening[0]]))
     assert np.linalg.norm(np.asarray(s.values)[i, :3]) > 0.005
     assert m["controller_step_us_median"] is not None
+
+
+def test_run_takes_a_model_file_and_refuses_a_missing_one(tmp_path, capsys):
+    from handoverkit.cli import main
+    from handoverkit.controllers.fluid import DEFAULT_MODEL_FILE
+    from handoverkit.runner import RunOptions, build_config
+
+    cfg = build_config(
+        RunOptions(
+            scenario="r2h",
+            overrides={"controller": "fluid", "controller_params": {"model": "m.json"}},
+        )
+    )
+    assert cfg.controller_params == {"model": "m.json"}
+    argv = ["run", "r2h", "--controller", "fluid", "--model", str(tmp_path / "none.json")]
+    assert main([*argv, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "none.json" in err and err.count("\n") == 1
+    assert DEFAULT_MODEL_FILE == "fluid_model.json"

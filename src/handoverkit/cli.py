@@ -66,6 +66,10 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     p.add_argument("--config", type=Path, default=None, help="TOML file overriding any parameter")
     p.add_argument(
+        "--model", type=Path, default=None,
+        help="fluid: the learned model ('handoverkit learn fluid'; default: the packaged one)",
+    )  # fmt: skip
+    p.add_argument(
         "--out", type=Path, default=None, help="output folder for metrics, recording, plots"
     )
     p.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
@@ -250,6 +254,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "human_profile": args.human_profile,
         "shelf": args.shelf,
+        "controller_params": None if args.model is None else {"model": str(args.model)},
     }
     options = RunOptions(
         scenario=args.scenario,

@@ -70,6 +70,7 @@ def test_the_defaults_are_the_baselines_and_bad_settings_are_refused():
     )  # seed 000 VI-3: "the same as in our controller"
     assert (p.pregrasp_m, p.contact_force_N) == (t.pregrasp_m, t.contact_force_N) == (0.06, 1.5)
     assert (p.max_speed_mps, p.orientation_stiffness, p.grip_safety) == (0.5, 30.0, 1.5)
+    assert FluidController._HOLD_STIFFNESS == t.stiffness  # before "go": the baseline's hold
     assert CONTROLLERS["fluid"].scenarios == ("r2h", "h2r")
     for bad in ({"grip_force_N": -1.0}, {"max_speed_mps": 0.0}, {"close_near_m": 0.05}):
         with pytest.raises(ConfigError, match="FluidParams"):

@@ -83,7 +83,16 @@ import numpy as np
 from handoverkit.controllers.context import ControllerContext
 from handoverkit.controllers.sensing import RobotSensing
 from handoverkit.errors import ConfigError, FileFormatError, MissingFileError
-from handoverkit.motion.cds import FluidModel, GiverDS, ReceiverDS, load_fluid_model, z_dot_of, z_of
+from handoverkit.motion.cds import (
+    FluidModel,
+    GiverDS,
+    ReceiverDS,
+    approach_weight,
+    load_fluid_model,
+    smoothstep,
+    z_dot_of,
+    z_of,
+)
 from handoverkit.party import Command, Observation, Role
 from handoverkit.spatial import quat_conj
 
@@ -187,11 +196,6 @@ class FluidParams:
             raise ConfigError(f"controller_params.model: {exc}") from None
 
 
-def _smoothstep(s: float) -> float:
-    s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
-    return s * s * (3.0 - 2.0 * s)
-
-
 class FluidController:
     """Seed 000's fluid controller as a :class:`~handoverkit.party.Party` (module docstring).
 
@@ -262,8 +266,7 @@ class FluidController:
         self._alpha_g_f = 1.0
         self._alpha_dot = 0.0
         self._started = False
-        self._R_frame: np.ndarray | None = None  # model frame -> world (a yaw)
-        self._cs = (1.0, 0.0)
+        self._yaw: tuple[float, float] | None = None  # model frame -> world: (cos, sin)
         self._touch = 0.0  # a receiver's finger-contact term, last valid
 
     def reset(self, obs: Observation) -> None:
@@ -287,7 +290,7 @@ class FluidController:
         self._alpha_g_f += k * (alpha_g - self._alpha_g_f)
         self._alpha_dot += k * ((self._alpha_g_f - a_prev) / self._dt - self._alpha_dot)
         model = self.model
-        follow = _smoothstep((alpha_g - model.alpha_zero) / (model.alpha_full - model.alpha_zero))
+        follow = approach_weight(alpha_g, model.alpha_full, model.alpha_zero)
         predicted = sensing.predicted
         if predicted is not None and sensing.partner_new:
             if self._p_partner_ho is None:
@@ -298,10 +301,9 @@ class FluidController:
         if not self._started or self._p_ho is None or sensing.partner_p is None:
             return self._hold(obs, alpha)
         p = obs.p_world_ee
-        if self._R_frame is None:
-            self._R_frame = self._handover_frame(p, sensing.partner_p)
-            self._cs = (float(self._R_frame[0, 0]), float(self._R_frame[1, 0]))
-        c, sn = self._cs  # the model frame's yaw: world = R model, R = [[c, -s], [s, c]]
+        if self._yaw is None:
+            self._yaw = self._handover_frame(p, sensing.partner_p)
+        c, sn = self._yaw  # world = R model, R = [[c, -s], [s, c]] about z
         x, y, zz = p.tolist()
         h0, h1, h2 = self._p_ho.tolist()
         dx, dy = x - h0, y - h1
@@ -321,7 +323,7 @@ class FluidController:
             z = z_of(g_rel, alpha_g, alpha_full=model.alpha_full, alpha_zero=model.alpha_zero)
             # Wait short of the grasp point along the approach axis while the giver
             # is away; advance onto it as the giver arrives (continuous in z).
-            back = self.params.pregrasp_m * _smoothstep(z / self.params.pregrasp_z_m)
+            back = self.params.pregrasp_m * smoothstep(z / self.params.pregrasp_z_m)
             a0, a1, a2 = self._axis_t
             p_rel = (
                 p_rel[0] + back * (c * a0 + sn * a1),
@@ -366,7 +368,7 @@ class FluidController:
             },
         )
 
-    def _handover_frame(self, p_own: np.ndarray, p_partner: np.ndarray) -> np.ndarray:
+    def _handover_frame(self, p_own: np.ndarray, p_partner: np.ndarray) -> tuple[float, float]:
         """The yaw that turns the model's frame into the world's (module docstring).
 
         The demonstrations hand over along their world ``+x`` (the ``h2h``
@@ -376,8 +378,7 @@ class FluidController:
         """
         d = (p_partner - p_own) if self._giver else (p_own - p_partner)
         yaw = math.atan2(float(d[1]), float(d[0]))
-        c, s = math.cos(yaw), math.sin(yaw)
-        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return math.cos(yaw), math.sin(yaw)
 
     def _grip_command(
         self,
@@ -409,6 +410,8 @@ class FluidController:
             grip = max(grip, p.grip_force_N) * close
         return min(grip, p.grip_force_N * 1.5)
 
+    _HOLD_STIFFNESS = (600.0, 600.0, 600.0, 30.0, 30.0, 30.0)  # the threshold baseline's hold
+
     def _hold(self, obs: Observation, alpha: float) -> Command:
         """Before "go" (or before any sight of the partner): hold the start pose and the grip."""
         self.phase = "wait"
@@ -419,7 +422,7 @@ class FluidController:
             p_world_target=self._p_hold,
             q_world_target=self._q_ho,
             twist_target=self._zero6,
-            stiffness=np.array((600.0, 600.0, 600.0, 30.0, 30.0, 30.0)),
+            stiffness=np.array(self._HOLD_STIFFNESS),
             wrench_ff=ff,
             grip_force_N=grip,
             phase="wait",

@@ -172,9 +172,11 @@ __all__ = [
     "ReceiverDS",
     "RoleModel",
     "TabulatedConditional",
+    "approach_weight",
     "left_jacobian_times",
     "load_fluid_model",
     "lyapunov_corrected",
+    "smoothstep",
     "speed_bounded",
     "z_dot_of",
     "z_dot_of_batch",
@@ -228,7 +230,8 @@ _ROLE_LIMITS = ("v_max_mps", "w_max_radps", "grip_rate_max_Nps", "grip_max_N")
 # --------------------------------------------------------------------------- the auxiliary variable
 
 
-def _smoothstep(s: float) -> float:
+def smoothstep(s: float) -> float:
+    """``3 s^2 - 2 s^3`` on ``[0, 1]``, 0 below and 1 above (``C^1``)."""
     if s <= 0.0:
         return 0.0
     if s >= 1.0:
@@ -266,9 +269,16 @@ def z_of(
     return _z(math.sqrt(d2), a, alpha_full, alpha_zero)
 
 
+def approach_weight(
+    alpha_g: float, alpha_full: float = ALPHA_FULL, alpha_zero: float = ALPHA_ZERO
+) -> float:
+    """``w(alpha_g)`` of :func:`z_of`: 1 while the giver carries the load alone, 0 once shared."""
+    return smoothstep((alpha_g - alpha_zero) / (alpha_full - alpha_zero))
+
+
 def _z(dist: float, a: float, alpha_full: float, alpha_zero: float) -> float:
     a = 0.0 if a < 0.0 else (1.0 if a > 1.0 else a)
-    w = _smoothstep((a - alpha_zero) / (alpha_full - alpha_zero))
+    w = approach_weight(a, alpha_full, alpha_zero)
     passing = (a - alpha_full) / alpha_full if a < alpha_full else 0.0
     return w * dist + passing
 

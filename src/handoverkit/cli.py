@@ -200,6 +200,10 @@ def _add_learn(sub: argparse._SubParsersAction) -> None:
         "(needs handoverkit[distributed])",
     )  # fmt: skip
     p.add_argument("--updates", type=int, default=20, help="N_max (seed 001 Table 1: 20)")
+    p.add_argument(
+        "--sigma-fraction", type=float, default=0.1,
+        help="r2r: initial exploration per parameter over its box width (default: 0.1)",
+    )  # fmt: skip
     p.add_argument("--rollouts", type=int, default=12, help="K (seed 001 Table 1: 12)")
     p.add_argument(
         "--demos", type=Path, default=None,
@@ -394,6 +398,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         max_updates=args.updates,
         n_rollouts=args.rollouts,
         n_reused=min(2, max(args.rollouts - 1, 0)),
+        sigma_fraction=args.sigma_fraction,
     )
     result = learn(config, args.out, progress=not args.quiet)
     console = Console()

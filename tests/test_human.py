@@ -662,6 +662,90 @@ def test_giver_lets_go_when_pulled() -> None:
     assert phases.index("release") - phases.index("transfer") == pytest.approx(150, abs=3)
 
 
+def _receiver_in_transfer(pr: HumanParams, obj) -> tuple[SimulatedHuman, float, np.ndarray]:
+    """A receiver that has grasped (pads touching); returns it, the time and its grasp point."""
+    h = SimulatedHuman(pr, Role.RECEIVER, obj=obj)
+    p_obj = np.array([0.6, 0.0, 1.0])
+    goal = p_obj + obj.grasp_offset(False)
+    h.reset(_obs(0.0, goal))
+    h.step(_obs(0.001, goal, obj=p_obj, cues=("go",)))
+    t = 0.001
+    while h.phase != "transfer":
+        t += 0.001
+        h.step(_obs(t, goal, obj=p_obj, normal=2.0, width=0.07))
+        assert t < 1.0
+    return h, t, goal
+
+
+def test_receiver_insists_when_the_object_does_not_come() -> None:
+    obj = get_object("bottle")
+    W = obj.weight_N
+    pr = HumanParams(load_filter_s=0.0, insist_rate_N_s=10.0, insist_max_N=8.0)
+    h, t, goal = _receiver_in_transfer(pr, obj)
+    t0 = t
+    k = pr.hand.stiffness_N_per_m
+    # The giver does not let go: the receiver feels half the weight.
+    efforts, ffs, backs = [], [], []
+    while t < t0 + pr.transfer_duration_s + 1.5:
+        t += 0.001
+        c = h.step(_obs(t, goal, normal=5.0, width=0.07, tangential=0.5 * W))
+        efforts.append(c.signals["effort_N"])
+        ffs.append(c.wrench_ff[2])
+        backs.append(c.p_world_target[0] - goal[0])  # toward itself: +x
+        assert c.phase == "transfer"
+    e = np.array(efforts)
+    n_ramp = round(pr.transfer_duration_s / 0.001)
+    assert np.all(e[: n_ramp - 1] == 0.0)  # not during the ramp
+    assert np.all(np.diff(e) >= 0.0) and e[-1] == pytest.approx(pr.insist_max_N)
+    # It grows at the insisting rate: 10 N/s, so 5 N half a second after the ramp.
+    assert e[n_ramp + 500] == pytest.approx(5.0, abs=0.02)
+    # As lift (feed-forward over the weight it anticipates) and as pull toward itself.
+    assert ffs[-1] == pytest.approx(pr.load_compensation * W + pr.insist_max_N)
+    assert backs[-1] == pytest.approx(pr.insist_max_N / k, rel=1e-6)
+    # The object comes: it stops insisting, holds the load its hold time, then retracts.
+    for _ in range(400):
+        t += 0.001
+        c = h.step(_obs(t, goal, normal=5.0, width=0.07, tangential=W))
+        if c.phase == "retract":
+            break
+        assert c.signals["effort_N"] == pytest.approx(pr.insist_max_N)
+    assert c.phase == "retract"
+    # A receiver that never insists keeps its ramp's force.
+    h0, t, goal = _receiver_in_transfer(dataclasses.replace(pr, insist_rate_N_s=0.0), obj)
+    for _ in range(1500):
+        t += 0.001
+        c = h0.step(_obs(t, goal, normal=5.0, width=0.07, tangential=0.5 * W))
+    assert c.signals["effort_N"] == 0.0
+    assert c.wrench_ff[2] == pytest.approx(pr.load_compensation * W)
+
+
+def test_giver_gives_its_support_away_over_unload_s_then_holds_on_if_nobody_takes_it() -> None:
+    obj = get_object("bottle")
+    W = obj.weight_N
+    pr = HumanParams(load_filter_s=0.0, unload_s=0.4, abort_hold_s=0.2, near_hold_s=0.3)
+    h, t, p = _giver_at_handover(pr, obj)
+    partner = p + obj.grasp_offset(False) - obj.grasp_offset(True)
+    # The partner's hand is there but takes nothing: after near_hold_s it starts anyway.
+    phases, ffs, times = [], [], []
+    for _ in range(1200):
+        t += 0.001
+        c = h.step(_obs(t, p, tangential=W, normal=5.0, partner=partner))
+        phases.append(c.phase)
+        ffs.append(c.wrench_ff[2])
+        times.append(t)
+    i0 = phases.index("transfer")
+    assert times[i0] - times[0] == pytest.approx(pr.near_hold_s, abs=2e-3)
+    ff0 = pr.load_compensation * W
+    # Its support falls linearly to nothing over unload_s...
+    assert ffs[i0 - 1] == pytest.approx(ff0)
+    assert ffs[i0 + 200] == pytest.approx(0.5 * ff0, abs=0.01 * ff0)
+    assert ffs[i0 + 399] == pytest.approx(0.0, abs=0.01 * ff0)
+    # ...and with the load still all its own, it holds on again abort_hold_s later.
+    i1 = phases.index("present", i0)
+    assert times[i1] - times[i0] == pytest.approx(pr.unload_s + pr.abort_hold_s, abs=3e-3)
+    assert all(c > 0.0 for c in ffs[i1:]) and c.grip_force_N > 0.0
+
+
 def test_reach_is_exactly_the_minimum_jerk_profile() -> None:
     # The behaviour evaluates the profile on scalars; it must be minimum_jerk's, bit for bit.
     obj = get_object("bottle")
@@ -756,6 +840,9 @@ def test_sampled_parameters_lie_in_their_ranges() -> None:
         "k grip": (col(lambda p: p.grip_gain), 1.5, 3.0),
         "safety": (col(lambda p: p.safety_grip_s), 0.1, 0.2),
         "transfer": (col(lambda p: p.transfer_duration_s), 0.3, 0.5),
+        "insist rate": (col(lambda p: p.insist_rate_N_s), 5.0, 15.0),
+        "insist max": (col(lambda p: p.insist_max_N), 5.0, 15.0),
+        "unload": (col(lambda p: p.unload_s), 0.3, 0.5),
     }
     for name, (x, lo, hi) in ranges.items():
         assert lo <= x.min() and x.max() <= hi, name

@@ -1,4 +1,5 @@
-"""The ``abort`` and ``toucher`` partners (issue 10, seed 004 Fig. 9): draws and whole trials."""
+"""The ``abort`` and ``toucher`` partners (issue 10, seed 004 Fig. 9), and the robustness
+partners ``late``, ``hasty`` and ``firm`` (issue 8): draws and whole trials."""
 
 from __future__ import annotations
 
@@ -15,7 +16,38 @@ _ABORT = ("abort_count", "abort_share", "abort_after_s", "abort_withdraw_m", "ab
 _TOUCH = ("touch_count", "touch_dwell_s", "touch_move_s", "touch_press_m")
 
 
-@pytest.mark.parametrize(("profile", "names"), [("abort", _ABORT), ("toucher", _TOUCH)])
+# The robustness partners (issue 8): field -> documented range.
+_LATE = {
+    "reaction_delay_s": (0.6, 1.2),
+    "reach_duration_s": (1.4, 2.0),
+    "transfer_duration_s": (0.8, 1.2),
+    "unload_s": (0.8, 1.2),
+    "retract_duration_s": (1.2, 1.6),
+    "insist_rate_N_s": (2.0, 4.0),
+}
+_HASTY = {
+    "reaction_delay_s": (0.05, 0.1),
+    "reach_duration_s": (0.35, 0.5),
+    "transfer_duration_s": (0.1, 0.2),
+    "full_load_hold_s": (0.02, 0.05),
+    "retract_duration_s": (0.3, 0.4),
+    "unload_s": (0.1, 0.2),
+    "insist_rate_N_s": (30.0, 50.0),
+    "insist_max_N": (15.0, 25.0),
+}
+_FIRM = {
+    "grip_offset_N": (6.0, 10.0),
+    "grip_gain": (4.0, 6.0),
+    "grasp_force_N": (8.0, 12.0),
+    "grip_margin": (2.5, 3.0),
+}
+_ROBUST = {"late": _LATE, "hasty": _HASTY, "firm": _FIRM}
+
+
+@pytest.mark.parametrize(
+    ("profile", "names"),
+    [("abort", _ABORT), ("toucher", _TOUCH), *((k, tuple(v)) for k, v in _ROBUST.items())],
+)
 def test_profile_is_the_nominal_person_with_a_few_fields_replaced(profile, names) -> None:
     assert profile in HUMAN_PROFILES and HUMAN_PROFILES[profile].description
     for seed in range(5):
@@ -42,6 +74,16 @@ def test_profile_draws_lie_in_their_documented_ranges() -> None:
         "touch_press_m": (t, 0.005, 0.015),
     }
     for name, (draws, lo, hi) in ranges.items():
+        x = np.array([getattr(p, name) for p in draws])
+        assert lo <= x.min() and x.max() <= hi, name
+        assert x.max() - x.min() > 0.5 * (hi - lo), f"{name} barely varies"
+
+
+@pytest.mark.parametrize("profile", sorted(_ROBUST))
+def test_robustness_profiles_lie_outside_the_nominal_ranges_as_documented(profile) -> None:
+    rng = np.random.default_rng(1)
+    draws = [sample_human(profile, rng, Role.RECEIVER) for _ in range(200)]
+    for name, (lo, hi) in _ROBUST[profile].items():
         x = np.array([getattr(p, name) for p in draws])
         assert lo <= x.min() and x.max() <= hi, name
         assert x.max() - x.min() > 0.5 * (hi - lo), f"{name} barely varies"

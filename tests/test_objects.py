@@ -316,3 +316,33 @@ def test_grasp_standoff_keeps_a_palm_off_deep_objects():
     assert get_object("bottle").grasp_standoff_m(x, 0.053) == 0.0
     # The large box is 6 cm deep from its centre: stop 0.7 cm + 5 mm short.
     assert get_object("box-large").grasp_standoff_m(x, 0.053) == pytest.approx(0.012)
+
+
+def test_scaled_object_is_heavier_or_more_slippery_with_the_same_shape() -> None:
+    for name in ("bottle", "hammer"):
+        obj = get_object(name)
+        s = obj.scaled(mass=2.0, friction=0.5)
+        assert s.mass_kg == pytest.approx(2.0 * obj.mass_kg)
+        np.testing.assert_allclose(s.inertia, 2.0 * obj.inertia)
+        np.testing.assert_allclose(s.com, obj.com)  # every mass scales: the CoM stays
+        assert s.friction == pytest.approx((0.5 * obj.friction[0], *obj.friction[1:]))
+        assert s.size_m == obj.size_m and s.grasp_offset_giver == obj.grasp_offset_giver
+    assert obj.scaled() is obj
+    for bad in (0.0, -1.0, math.nan, True):
+        with pytest.raises(ConfigError, match="number > 0"):
+            obj.scaled(mass=bad)
+
+
+def test_a_robustness_world_simulates_the_scaled_object_and_tells_the_parties_the_named() -> None:
+    from handoverkit.runner import build_world
+    from handoverkit.scenario import ScenarioConfig
+
+    cfg = ScenarioConfig(scenario="r2h", object_mass_scale=2.0, object_friction_scale=0.5)
+    world = build_world(cfg)
+    bottle = get_object("bottle")
+    assert world.scene.object_spec.mass_kg == pytest.approx(2.0 * bottle.mass_kg)
+    robot, person = world.giver.party, world.receiver.party
+    assert robot.context.object == bottle and person.obj == bottle
+    for bad in (0.0, -2.0, math.inf, 100.0):
+        with pytest.raises(ConfigError, match="object_mass_scale"):
+            ScenarioConfig(object_mass_scale=bad)

@@ -50,7 +50,7 @@ rolling).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, cast
 
@@ -348,6 +348,37 @@ class ObjectSpec:
             )
         v_free = sum(p.volume_m3 for p in free)
         return [p.mass_kg if p.mass_kg is not None else rest * p.volume_m3 / v_free for p in parts]
+
+    def scaled(self, *, mass: float = 1.0, friction: float = 1.0) -> ObjectSpec:
+        """This object ``mass`` times heavier and ``friction`` times as slippery-or-not.
+
+        Every mass (the object's, its parts' and its inertia) is multiplied by
+        ``mass``, the sliding friction by ``friction``; shape, centre of mass
+        and grasp points stay. The simulation of a robustness check uses the
+        scaled object while the parties keep this one's numbers
+        (``ScenarioConfig.object_mass_scale``).
+
+        Raises:
+            ConfigError: a factor that is not a finite number > 0.
+        """
+        for name, v in (("mass", mass), ("friction", friction)):
+            if isinstance(v, bool) or not (
+                isinstance(v, int | float) and math.isfinite(v) and v > 0
+            ):
+                raise ConfigError(f"ObjectSpec.scaled: {name} must be a number > 0, got {v!r}")
+        if mass == 1.0 and friction == 1.0:
+            return self
+        f = self.friction
+        return replace(
+            self,
+            mass_kg=self.mass_kg * mass,
+            primary_mass_kg=None if self.primary_mass_kg is None else self.primary_mass_kg * mass,
+            parts=tuple(
+                p if p.mass_kg is None else replace(p, mass_kg=p.mass_kg * mass) for p in self.parts
+            ),
+            inertia_com=tuple(tuple(v * mass for v in row) for row in self.inertia),
+            friction=(f[0] * friction, f[1], f[2]),
+        )
 
     @property
     def inertia(self) -> np.ndarray:

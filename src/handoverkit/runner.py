@@ -183,7 +183,10 @@ def build_world(
         if config.human:
             params = replace_from_dict(params, config.human, where="human")
         humans[name] = facing_human(params) if name == "human_b" else params
-    spec = config.scene_spec(obj, humans)
+    # The simulated object; the parties are told about obj (a robustness check may
+    # make the real one heavier or more slippery than that).
+    sim_obj = obj.scaled(mass=config.object_mass_scale, friction=config.object_friction_scale)
+    spec = config.scene_spec(sim_obj, humans)
     scene = build_scene(spec)
     parties: dict[str, Party] = {}
     controllers: dict[str, str] = {}
@@ -215,7 +218,7 @@ def build_world(
         "controller": config.controller if controllers else None,
         "object": config.object,
         "human_profile": config.human_profile if humans else None,
-        "object_inertia_com": np.asarray(obj.inertia_com).tolist(),
+        "object_inertia_com": np.asarray(sim_obj.inertia_com).tolist(),
         "config": _config_meta(config),
     }
     return sim_world.World(

@@ -274,6 +274,13 @@ class ScenarioConfig:
         shelf: a shelf beside the robot (r2h: the object starts on it and the
             robot picks it up; h2r: the robot places it there after the
             handover); only for r2h and h2r. See the module docstring.
+        object_mass_scale: the simulated object weighs this many times what
+            every party is told (the controllers' ``ControllerContext.object``
+            and the simulated person keep the named object's numbers): a
+            heavier object than configured, a robustness check.
+        object_friction_scale: the simulated object's sliding friction is
+            this many times the named object's (below 1: more slippery than
+            the parties assume).
     """
 
     scenario: str = "r2h"
@@ -292,6 +299,8 @@ class ScenarioConfig:
     human: dict[str, Any] = field(default_factory=dict)
     objects: dict[str, Any] = field(default_factory=dict)
     shelf: bool = False
+    object_mass_scale: float = 1.0
+    object_friction_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if self.scenario not in PAIRINGS:
@@ -307,6 +316,12 @@ class ScenarioConfig:
             )
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ConfigError(f"seed: expected a non-negative integer, got {self.seed!r}")
+        for name in ("object_mass_scale", "object_friction_scale"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (
+                isinstance(v, int | float) and np.isfinite(v) and 0.05 <= v <= 20.0
+            ):
+                raise ConfigError(f"{name}: expected a number in 0.05..20, got {v!r}")
         for name in ("timeout_s", "settle_s", "calibration_s", "hold_after_s"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):

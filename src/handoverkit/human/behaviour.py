@@ -37,8 +37,16 @@ load over ``transfer_duration_s`` (seed 000 II-A: 300-500 ms; the receiver
 sets the timing, Chan et al. 2012) by an upward feed-forward force ramping to
 the object's weight while raising its hand by ``raise_m`` (seed 000 Fig. 7:
 the receiver ends higher); its grip follows the larger of the felt and the
-anticipated load. Once it has felt at least ``full_load_fraction`` of the
-weight for ``full_load_hold_s`` it retracts with the object toward its start.
+anticipated load. If the ramp ends and the object has not come (it feels
+less than the full load), it **insists**: it lifts and pulls toward itself
+harder, by an effort growing at ``insist_rate_N_s`` up to ``insist_max_N``
+(added to its upward feed-forward and, as ``effort / k``, to its target's
+distance back toward itself), for as long as it takes (seed 000 IV-B: the
+internal wrench along the handover direction, the participants' pushing and
+pulling, G-causes the giver's grip; a receiver on a fixed ramp against a
+giver that releases on load would wait forever in a shared state). Once it
+has felt at least ``full_load_fraction`` of the weight for
+``full_load_hold_s`` it retracts with the object toward its start.
 A grasp that closes on nothing (opening below 5 mm) reopens and reaches again.
 
 **Aborting receiver** (``abort_count > 0``, seed 004 III-B and Fig. 9; the
@@ -83,18 +91,22 @@ it at ``p_world_handover`` (following the robot's hand sideways by
 ``partner_follow``, seed 000 insight 1: the giver leads). It enters the
 transfer once it sees the partner's hand at the object's other grasp point
 (``partner_near_m``) and feels it take load (share below 0.9) or pull, or has
-seen it there for ``near_hold_s``. Its arm **gives way** to a lift, presenting
-or passing: the vertical spring only catches the hand if it sinks below a
-catch height (the highest reached, which in the transfer drops by up to
-``lower_m`` as the share is given away: the giver lowers, seed 000 Fig. 7). In
-the transfer the upward feed-forward follows the felt load down and never back
-up, sideways the hold relaxes toward the hand, and the grip follows the felt
-load down. When its load stays at most ``release_share`` of the weight (plus
-``load_noise_N``), or the partner pulls with ``pull_release_N`` (seed 004
-III-A: the receiver's move back is the cue to let go), for ``safety_grip_s``
-with a positive grip (the post-unloading phase), it opens and retracts. If its
-load comes back for ``abort_hold_s``, or the partner's hand leaves, it holds
-on again (the receiver aborted, seed 004 eq. 18).
+seen it there for ``near_hold_s``. Its arm **gives way** to a lift,
+presenting or passing: the vertical spring only catches the hand if it
+sinks below a catch height (the highest reached, which drops by up to
+``lower_m`` as the share is given away: the giver lowers, seed 000 Fig. 7).
+In the transfer it **hands the load over**: its upward feed-forward follows
+the felt load down and never back up, and falls to nothing over ``unload_s``
+whatever the partner does (seed 000 II-A: 300-500 ms), so a partner that
+only holds still gets the object; sideways the hold relaxes toward the hand
+(it yields to a pull), and the grip follows the felt load down. When its
+load stays at most ``release_share`` of the weight (plus ``load_noise_N``),
+or the partner pulls with ``pull_release_N`` (seed 004 III-A: the receiver's
+move back is the cue to let go), for ``safety_grip_s`` with a positive grip
+(the post-unloading phase), it opens and retracts. If its load comes back for
+``abort_hold_s`` (counted once the partner had taken some of it, or once its
+own unloading is over: nobody took it), or the partner's hand leaves, it
+holds on again (the receiver aborted, seed 004 eq. 18).
 
 Why the giver yields instead of lowering its position target: both hands
 hold one rigid object, so a lower target would pull the object down against
@@ -206,6 +218,9 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "touch_dwell_s": (0.0, 5.0, True),
     "touch_move_s": (0.05, 5.0, True),
     "touch_press_m": (0.0, 0.05, True),
+    "insist_rate_N_s": (0.0, 200.0, True),
+    "insist_max_N": (0.0, 50.0, True),
+    "unload_s": (0.0, 10.0, False),
 }
 
 # Integer fields: field -> (low, high), both inclusive.
@@ -298,6 +313,13 @@ class HumanParams:
         touch_move_s: the move onto and off the object of each touch, s.
         touch_press_m: how far past the object's surface a touch aims, m
             (the arm's spring presses with about ``k touch_press_m``).
+        insist_rate_N_s: a receiver whose load-taking ramp has ended without
+            the object coming (its felt load short of the full load) lifts
+            and pulls harder at this rate, N/s (5-15; 0: it never insists).
+        insist_max_N: the most it adds, as upward force and as pull toward
+            itself each, N (5-15).
+        unload_s: a giver in the transfer gives its upward support away
+            over this long, s (0.3-0.5, seed 000 II-A's 300-500 ms).
     """
 
     hand: HumanHandParams = field(default_factory=HumanHandParams)
@@ -342,6 +364,9 @@ class HumanParams:
     touch_dwell_s: float = 0.4  # s
     touch_move_s: float = 0.3  # s
     touch_press_m: float = 0.01  # m
+    insist_rate_N_s: float = 10.0  # N/s
+    insist_max_N: float = 10.0  # N
+    unload_s: float = 0.4  # s
 
     def __post_init__(self) -> None:
         if not isinstance(self.hand, HumanHandParams):
@@ -507,6 +532,8 @@ class SimulatedHuman:
         self._t_back: float | None = None
         self._t_near: float | None = None
         self._ff_transfer = 0.0
+        self._ff_entry = 0.0  # a giver's support when its transfer began, N
+        self._effort = 0.0  # a receiver's insisting lift and pull, N
         self._pull = 0.0
         self._share_min = 1.0
         self._aborts_left = self.params.abort_count
@@ -618,7 +645,7 @@ class SimulatedHuman:
         if self._t_go is None and self._go_heard and self._offered(obs):
             self._t_go = t
         if self._is_receiver:
-            p_t, v_t, ff_z, grip = self._receiver(obs, t, p_now)
+            p_t, v_t, ff_z, grip = self._receiver(obs, t, dt, p_now)
         else:
             p_t, v_t, ff_z, grip = self._giver(obs, t, dt, p_now)
         # The arm's spring never pulls or pushes harder than max_spring_force_N.
@@ -646,6 +673,7 @@ class SimulatedHuman:
                 "felt_share": self._load / self._weight,
                 "grip_cmd_N": grip,
                 "pull_N": self._pull,
+                "effort_N": self._effort,
             },
         )
 
@@ -694,7 +722,7 @@ class SimulatedHuman:
     # -- receiver ---------------------------------------------------------------
 
     def _receiver(
-        self, obs: Observation, t: float, p_now: list[float]
+        self, obs: Observation, t: float, dt: float, p_now: list[float]
     ) -> tuple[_Vec3, _Vec3, float, float]:
         pr = self.params
         W = self._weight
@@ -782,16 +810,23 @@ class SimulatedHuman:
         if self.phase == "transfer":
             s = _smooth((t - self._t_phase) / pr.transfer_duration_s)
             load_ant = W * s
-            h = self._p_hold
-            p_t = (h[0], h[1], h[2] + pr.raise_m * s)
-            grip = max(self._grip(max(self._load, load_ant)), pr.grasp_force_N)
             full = max(pr.full_load_fraction * W - pr.load_noise_N, 0.5 * W)
+            if s >= 1.0 and self._load < full:
+                # The ramp is over and the object has not come: lift and pull harder
+                # (seed 000 IV-B: the pull along the handover direction drives the
+                # giver's release), for as long as it takes.
+                e = self._effort + pr.insist_rate_N_s * dt
+                self._effort = e if e < pr.insist_max_N else pr.insist_max_N
+            e = self._effort / self._k_t
+            h, u = self._p_hold, self._u_front
+            p_t = (h[0] - e * u[0], h[1] - e * u[1], h[2] + pr.raise_m * s - e * u[2])
+            grip = max(self._grip(max(self._load, load_ant)), pr.grasp_force_N)
             if self._load >= full and s >= 1.0:
                 self._t_full = t if self._t_full is None else self._t_full
             else:
                 self._t_full = None
             if self._t_full is None or t - self._t_full < pr.full_load_hold_s:
-                return p_t, _ZERO3, pr.load_compensation * load_ant, grip
+                return p_t, _ZERO3, pr.load_compensation * load_ant + self._effort, grip
             self._p_cmd = p_t
             start = pr.p_world_start
             self._enter("retract", t)
@@ -883,6 +918,11 @@ class SimulatedHuman:
             pulled = self._pull >= pr.pull_release_N
             low = load <= pr.release_share * W + pr.load_noise_N
             back = load >= 0.95 * W + pr.load_noise_N and not pulled
+            if self.phase == "transfer":
+                self._share_min = min(self._share_min, share)
+                # The load came back: counted once the partner had taken some of it,
+                # or once this side has given its support away (then nobody took it).
+                back = back and (self._share_min < 0.9 or t - self._t_phase >= pr.unload_s)
             if back and self.phase == "transfer":
                 self._t_back = t if self._t_back is None else self._t_back
             else:
@@ -895,6 +935,8 @@ class SimulatedHuman:
             if self.phase == "present" and near and (share < 0.9 or pulled or seen_holding):
                 self._enter("transfer", t)
                 self._ff_transfer = ff_hold
+                self._ff_entry = ff_hold
+                self._share_min = share
             elif self.phase == "transfer" and (
                 not near or (self._t_back is not None and t - self._t_back >= pr.abort_hold_s)
             ):
@@ -920,7 +962,11 @@ class SimulatedHuman:
                 # ... and the catch height follows the hand down, slowly (4 yield_s),
                 # so the giver never props the object above where the partner holds it.
                 h2 += 0.25 * a * (z - h2)
-                self._ff_transfer = min(self._ff_transfer, ff_hold)
+                # It hands the load over: its support falls to nothing over unload_s
+                # whatever the partner does, so a partner that only holds still gets it.
+                left = 1.0 - (t - self._t_phase) / pr.unload_s
+                unload = self._ff_entry * (left if left > 0.0 else 0.0)
+                self._ff_transfer = min(self._ff_transfer, ff_hold, unload)
                 ff = self._ff_transfer
                 s_lost = min(max(1.0 - share, 0.0), 1.0)
             self._p_hold = (h0, h1, h2)

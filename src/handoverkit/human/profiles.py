@@ -41,6 +41,12 @@ raise (receiver) / lower (giver)  1-4 cm / 1-3 cm         seed 000 Fig. 7
 post-unloading safety grip        0.1-0.2 s               Chan et al. 2012
 full-load hold (receiver)         0.1-0.2 s               issue 3
 retract duration                  0.6-1.0 s               like the reach
+insisting (receiver): rate, most  5-15 N/s, 5-15 N        assumed: seed 000 IV-B (the
+                                                          pull along the handover
+                                                          direction G-causes the
+                                                          giver's grip); no study
+                                                          gives its size
+unloading (giver)                 0.3-0.5 s               seed 000 II-A (300-500 ms)
 ================================  ======================  ==============================
 
 Other profiles draw the nominal person, then replace a few fields (drawn after
@@ -60,6 +66,23 @@ profile: parameter                range                   source
 ``toucher``: move on / off        0.25-0.4 s              a quick poke
 ``toucher``: presses past surface 0.5-1.5 cm              2-9 N at 200-600 N/m
 ================================  ======================  ==============================
+
+Robustness partners, outside the nominal ranges on purpose (issue 8 asks
+that the robot as giver never drops the object and as receiver never ends in
+a tug of war against them; each draws the nominal person, then):
+
+================================  ==============================================
+profile                           what changes
+================================  ==============================================
+``late``                          reaction 0.6-1.2 s, reach 1.4-2.0 s, ramp and
+                                  unloading 0.8-1.2 s, insists at 2-4 N/s
+``hasty``                         reaction 0.05-0.1 s, reach 0.35-0.5 s, ramp
+                                  0.1-0.2 s, holds 0.02-0.05 s then retracts in
+                                  0.3-0.4 s, unloads in 0.1-0.2 s, insists at
+                                  30-50 N/s up to 15-25 N
+``firm``                          grip offset 6-10 N, slope 4-6, closing grip
+                                  8-12 N, safety factor 2.5-3
+================================  ==============================================
 
 The shorter sharing and waiting than in seed 004 keep a whole ``abort`` trial
 (share, abort, wait, grasp again, take) inside the scenario's 10 s timeout.
@@ -83,7 +106,10 @@ __all__ = [
     "HumanSampler",
     "register_profile",
     "sample_abort",
+    "sample_firm",
+    "sample_hasty",
     "sample_human",
+    "sample_late",
     "sample_nominal",
     "sample_toucher",
 ]
@@ -199,6 +225,11 @@ def sample_nominal(rng: np.random.Generator, role: Role) -> HumanParams:
         safety_grip_s=u(0.1, 0.2),
         full_load_hold_s=u(0.1, 0.2),
         retract_duration_s=u(0.6, 1.0),
+        # Drawn last, so the draws above (and every person drawn before these
+        # existed) keep their values.
+        insist_rate_N_s=u(5.0, 15.0),
+        insist_max_N=u(5.0, 15.0),
+        unload_s=u(0.3, 0.5),
     )
 
 
@@ -245,6 +276,87 @@ def sample_toucher(rng: np.random.Generator, role: Role) -> HumanParams:
         touch_press_m=u(0.005, 0.015),
     )
 
+
+def sample_late(rng: np.random.Generator, role: Role) -> HumanParams:
+    """The ``late`` person: reacts late and does everything slowly.
+
+    Outside the nominal ranges on purpose (a robustness partner, issue 8):
+    reaction 0.6-1.2 s, reach 1.4-2.0 s, a receiver's load-taking ramp
+    0.8-1.2 s, a giver's unloading 0.8-1.2 s, retract 1.2-1.6 s, and it
+    insists slowly (2-4 N/s).
+    """
+    p = sample_nominal(rng, role)
+    u = rng.uniform
+    return dataclasses.replace(
+        p,
+        reaction_delay_s=u(0.6, 1.2),
+        reach_duration_s=u(1.4, 2.0),
+        transfer_duration_s=u(0.8, 1.2),
+        unload_s=u(0.8, 1.2),
+        retract_duration_s=u(1.2, 1.6),
+        insist_rate_N_s=u(2.0, 4.0),
+    )
+
+
+def sample_hasty(rng: np.random.Generator, role: Role) -> HumanParams:
+    """The ``hasty`` person: grabs and yanks.
+
+    Reaction 0.05-0.1 s, reach 0.35-0.5 s, a receiver's ramp 0.1-0.2 s, a
+    hold of the full load for only 0.02-0.05 s before it retracts in
+    0.3-0.4 s, a giver's unloading 0.1-0.2 s, insisting at 30-50 N/s up to
+    15-25 N. Everything faster than the nominal ranges.
+    """
+    p = sample_nominal(rng, role)
+    u = rng.uniform
+    return dataclasses.replace(
+        p,
+        reaction_delay_s=u(0.05, 0.1),
+        reach_duration_s=u(0.35, 0.5),
+        transfer_duration_s=u(0.1, 0.2),
+        full_load_hold_s=u(0.02, 0.05),
+        retract_duration_s=u(0.3, 0.4),
+        unload_s=u(0.1, 0.2),
+        insist_rate_N_s=u(30.0, 50.0),
+        insist_max_N=u(15.0, 25.0),
+    )
+
+
+def sample_firm(rng: np.random.Generator, role: Role) -> HumanParams:
+    """The ``firm`` person: grips hard.
+
+    Grip at zero load 6-10 N (nominal 1-3), slope 4-6 (nominal 1.5-3), a
+    receiver's closing grip 8-12 N (nominal 3), a safety factor 2.5-3 over
+    slipping (nominal 1.5): a giver that holds on to the end, a receiver
+    that squeezes.
+    """
+    p = sample_nominal(rng, role)
+    u = rng.uniform
+    return dataclasses.replace(
+        p,
+        grip_offset_N=u(6.0, 10.0),
+        grip_gain=u(4.0, 6.0),
+        grasp_force_N=u(8.0, 12.0),
+        grip_margin=u(2.5, 3.0),
+    )
+
+
+register_profile(
+    "late",
+    sample_late,
+    description="reacts late and takes its time: slower than every nominal range (robustness)",
+)
+
+register_profile(
+    "hasty",
+    sample_hasty,
+    description="grabs and yanks: faster than every nominal range (robustness)",
+)
+
+register_profile(
+    "firm",
+    sample_firm,
+    description="grips three to five times harder than the nominal person (robustness)",
+)
 
 register_profile(
     "abort",

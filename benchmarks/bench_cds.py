@@ -8,9 +8,9 @@ the arm's desired velocity, the angular velocity and the grip-force rate.
 Without ``--model`` the script fits a model to synthetic demonstrations
 (:func:`handoverkit.learning.fluid.synthetic_demos`, 12 demonstrations,
 needs scikit-learn, some 10-20 s) first. Two columns: ``numpy``, the
-reference path (``compiled=False``), and ``compiled``, the three GMR queries
-through the numba kernel of :class:`~handoverkit.motion.cds.GMRStack` (the
-rest of the tick is the same Python in both). Rows:
+reference path (``compiled=False``), and ``compiled``: the whole tick as one
+numba kernel (``_role_tick_kernel``), the GMR sums alone through the kernel of
+:class:`~handoverkit.motion.cds.GMRStack`. Rows:
 
 - ``GiverDS.step`` / ``ReceiverDS.step``: one role's whole tick (three GMR
   queries through one :class:`~handoverkit.motion.cds.GMRStack`, three

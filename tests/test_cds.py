@@ -44,6 +44,7 @@ from handoverkit.motion.cds import (
     load_fluid_model,
     lyapunov_corrected,
     speed_bounded,
+    z_and_z_dot_of,
     z_dot_of,
     z_dot_of_batch,
     z_of,
@@ -309,6 +310,65 @@ def test_compiled_and_numpy_ticks_agree(model):
             np.testing.assert_allclose(a.v, b.v, rtol=0, atol=1e-12)
             np.testing.assert_allclose(a.omega, b.omega, rtol=0, atol=1e-12)
             assert a.grip_rate == pytest.approx(b.grip_rate, abs=1e-10)
+
+
+def _same_tick(a: cds.FluidTick, b: cds.FluidTick) -> bool:
+    """Bit for bit: the arrays' bytes, and the floats (``repr`` tells -0.0 from 0.0)."""
+    return (
+        a.v.tobytes() == b.v.tobytes()
+        and a.omega.tobytes() == b.omega.tobytes()
+        and repr(tuple(a)[2:]) == repr(tuple(b)[2:])
+    )
+
+
+@needs_numba
+@pytest.mark.parametrize("packaged", [False, True])
+def test_the_compiled_tick_is_its_python_reference_bit_for_bit(model, packaged):
+    """One kernel for the whole tick: the same floats as the Python tick (same GMR sums)."""
+    if packaged:
+        from handoverkit.controllers.fluid import default_model
+
+        model = default_model()
+    giver, receiver = model.giver_ds(compiled=True), model.receiver_ds(compiled=True)
+    assert giver.compiled and receiver.compiled
+    rng = np.random.default_rng(12)
+    for k in range(3000):
+        p = rng.normal(scale=0.25, size=3)
+        q = unit(np.array([1.0, *rng.normal(scale=0.4, size=3)]))
+        a = float(np.clip(rng.uniform(-0.2, 1.2), 0.0, 1.0)) if k % 5 else rng.uniform(-0.2, 1.2)
+        s, sd, zd = rng.uniform(-1.3, 1.0), rng.normal(), rng.normal()
+        u = None if k % 9 == 0 else float(rng.uniform(-2.0, 25.0))
+        px, py, pz = p.tolist()
+        tick = giver.step(p, q, a, u, alpha_dot_g=sd)
+        z = z_of(p, a, alpha_full=model.alpha_full, alpha_zero=model.alpha_zero)
+        ref = giver._tick_reference(px, py, pz, q, a, sd, z, None, u)
+        assert _same_tick(tick, ref), (tick, ref)
+        tick = receiver.step(p, q, s, u, z_dot=zd)
+        ref = receiver._tick_reference(px, py, pz, q, s, zd, s, zd, u)
+        assert _same_tick(tick, ref), (tick, ref)
+    # the tables' ends: held values, slope 0
+    for s in (-5.0, -1.0, model.z_max_m, 7.0):
+        tick = receiver.step(p, q, s, 3.0, z_dot=0.5)
+        assert _same_tick(tick, receiver._tick_reference(px, py, pz, q, s, 0.5, s, 0.5, 3.0))
+
+
+def test_z_and_its_rate_in_one_call_are_z_of_and_z_dot_of():
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        p, v = rng.normal(scale=0.3, size=3), rng.normal(size=3)
+        a, ad = rng.uniform(-0.1, 1.1), rng.normal()
+        got = z_and_z_dot_of(tuple(p), tuple(v), a, ad, alpha_full=0.9, alpha_zero=0.8)
+        want = (
+            z_of(p, a, alpha_full=0.9, alpha_zero=0.8),
+            z_dot_of(p, v, a, ad, alpha_full=0.9, alpha_zero=0.8),
+        )
+        assert repr(got) == repr(want)
+    nan = float("nan")
+    for bad in (([nan, 0, 0], [0, 0, 0], 1.0, 0.0), ([0, 0, 0], [0, 1e300, 0], 1.0, 0.0),
+                ([0, 0], [0, 0, 0], 1.0, 0.0), ([0, 0, 0], [0, 0, 0], nan, 0.0),
+                ([0, 0, 0], [0, 0, 0], 1.0, float("inf"))):  # fmt: skip
+        with pytest.raises(InputError):
+            z_and_z_dot_of(*bad)
 
 
 def test_scalar_and_batch_corrections_agree():

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from handoverkit import jit
 from handoverkit.controllers import CONTROLLERS, ControllerContext, make_controller
 from handoverkit.controllers.fluid import FluidController, FluidParams, default_model
 from handoverkit.controllers.threshold import ThresholdParams
@@ -159,6 +160,44 @@ def test_the_receiver_stays_open_away_from_the_object_and_closes_at_it():
     at = dataclasses.replace(obs(1.0, ctrl._p_ho.copy()), finger_normal_N=np.zeros(2))
     fake.partner_p = fake.predicted.copy()  # the giver has arrived: z = 0, no pre-grasp
     assert ctrl.step(at).grip_force_N == pytest.approx(20.0)
+
+
+def _commands_along_a_handover(role: Role, compiled_tick: bool) -> list[tuple]:
+    """A synthetic handover (the partner's hand comes and stops, the load moves over)."""
+    ctrl = FluidController(context(role), default_model(), compiled=True)
+    if not compiled_tick:
+        ctrl._ds.compiled = False  # its Python tick (with the same compiled GMR sums)
+    ctrl.reset(obs(0.0, START))
+    giver = role is Role.GIVER
+    fake = FakeSensing(1.0 if giver else 0.0, np.array([0.9, 0.1, 0.9]))
+    ctrl._sensing = fake  # type: ignore[assignment]
+    out = []
+    p = START.copy()
+    for k in range(600):
+        t = 0.8 + 0.001 * k
+        s = min(k / 400.0, 1.0)
+        fake.partner_new = k % 8 == 0
+        if fake.partner_new:
+            fake.partner_p = np.array([0.9 - 0.35 * s, 0.1 - 0.1 * s, 0.9 + 0.02 * s])
+            fake.partner_v = np.array([-0.35, -0.1, 0.02]) * (s < 1.0) / 0.4
+            fake.predicted = fake.partner_p + np.array([-0.05, 0.0, 0.0]) * (1.0 - s)
+        share = min(max((k - 350) / 200.0, 0.0), 1.0)  # the load moves over late
+        fake.alpha = 1.0 - share if giver else share
+        o = obs(t, p, ("go",) if k == 0 else ())
+        o.finger_normal_N = np.array([3.0 * share, 2.5 * share])
+        cmd = ctrl.step(o)
+        p = p + 0.001 * cmd.twist_target[:3]
+        out.append((cmd.twist_target.tobytes(), cmd.wrench_ff.tobytes(),
+                    repr(cmd.grip_force_N), cmd.phase, repr(cmd.signals)))  # fmt: skip
+    return out
+
+
+@pytest.mark.skipif(not jit.ENABLED, reason=jit.REASON)
+@pytest.mark.parametrize("role", [Role.GIVER, Role.RECEIVER])
+def test_the_compiled_ds_tick_gives_the_python_ticks_commands_bit_for_bit(role):
+    fast = _commands_along_a_handover(role, compiled_tick=True)
+    assert fast == _commands_along_a_handover(role, compiled_tick=False)
+    assert {c[3] for c in fast} >= {"approach", "passing"}  # both regimes were driven
 
 
 @pytest.mark.slow

@@ -68,6 +68,12 @@ nothing.
 Bad sensor samples: a non-finite or outlying F/T sample leaves the last good
 load share (so the grip is held) and is counted in the ``ft_bad_samples``
 signal; a lost tracker leaves the last prediction.
+
+Speed: a tick is Python float arithmetic around the sensing and one call of
+the role's DS (one compiled kernel where numba is enabled); numpy appears
+only where an array is handed on (the command) or on a new tracker sample.
+``benchmarks/bench_fluid.py`` times ``step`` on the observations of an
+``r2h`` and an ``h2r`` trial.
 """
 
 from __future__ import annotations
@@ -90,8 +96,7 @@ from handoverkit.motion.cds import (
     approach_weight,
     load_fluid_model,
     smoothstep,
-    z_dot_of,
-    z_of,
+    z_and_z_dot_of,
 )
 from handoverkit.party import Command, Observation, Role
 from handoverkit.spatial import quat_conj
@@ -101,7 +106,7 @@ __all__ = ["DEFAULT_MODEL_FILE", "FluidController", "FluidParams", "default_mode
 DEFAULT_MODEL_FILE = "fluid_model.json"
 """The packaged model under ``handoverkit/data/``: ``handoverkit learn fluid`` on 25
 simulated h2h demonstrations of the handle (``handoverkit demos --pairing h2h --object
-handle --trials 25 --seed 0``; the 18 that succeeded)."""
+handle --trials 25 --seed 0``; the 17 that succeeded)."""
 
 GRAVITY_MPS2 = 9.81
 
@@ -228,6 +233,12 @@ class FluidController:
         )
         self._sensing = RobotSensing(context, compiled=compiled)
         self._dt = float(context.dt_s)
+        p = self.params
+        self._alpha_gain = self._dt / (p.alpha_filter_s + self._dt)  # of the alpha_g filter
+        self._max_speed = p.max_speed_mps
+        self._pregrasp_m, self._pregrasp_z_m = p.pregrasp_m, p.pregrasp_z_m
+        self._grip_max = p.grip_force_N * 1.5
+        self._close_width_m = p.close_far_m - p.close_near_m
         obj = context.object
         mu = max(float(obj.friction[0]), 0.05)
         self._floor_per_alpha = self.params.grip_safety * obj.mass_kg * GRAVITY_MPS2 / (2.0 * mu)
@@ -262,6 +273,8 @@ class FluidController:
         self._sensing.reset()
         self._p_ho: np.ndarray | None = None  # own handover position, world
         self._p_partner_ho: np.ndarray | None = None  # the partner's, world
+        self._p_ho_t = (0.0, 0.0, 0.0)  # the same two as floats, for the tick
+        self._p_partner_ho_t = (0.0, 0.0, 0.0)
         self._u = self._ds.grip.target(1.0 if self._giver else self.model.z_max_m)
         self._alpha_g_f = 1.0
         self._alpha_dot = 0.0
@@ -277,69 +290,79 @@ class FluidController:
     # -- the tick -----------------------------------------------------------
 
     def step(self, obs: Observation) -> Command:
-        """One control tick (module docstring)."""
+        """One control tick (module docstring).
+
+        Python floats throughout (numpy calls on 3-vectors cost more than their
+        arithmetic here); the DS tick is one compiled call where numba is enabled.
+        """
         sensing = self._sensing
         sensing.update(obs)
         if "go" in obs.cues:
             self._started = True
-        alpha = sensing.alpha if sensing.calibrated else (1.0 if self._giver else 0.0)
+        giver = self._giver
+        alpha = sensing.alpha if sensing.calibrated else (1.0 if giver else 0.0)
         alpha = 0.0 if alpha < 0.0 else (1.0 if alpha > 1.0 else alpha)
-        alpha_g = alpha if self._giver else 1.0 - alpha
-        k = self._dt / (self.params.alpha_filter_s + self._dt)
+        alpha_g = alpha if giver else 1.0 - alpha
+        k, dt = self._alpha_gain, self._dt
         a_prev = self._alpha_g_f
-        self._alpha_g_f += k * (alpha_g - self._alpha_g_f)
-        self._alpha_dot += k * ((self._alpha_g_f - a_prev) / self._dt - self._alpha_dot)
+        a_f = self._alpha_g_f = a_prev + k * (alpha_g - a_prev)
+        alpha_dot = self._alpha_dot
+        alpha_dot = self._alpha_dot = alpha_dot + k * ((a_f - a_prev) / dt - alpha_dot)
         model = self.model
-        follow = approach_weight(alpha_g, model.alpha_full, model.alpha_zero)
         predicted = sensing.predicted
         if predicted is not None and sensing.partner_new:
             if self._p_partner_ho is None:
                 self._p_partner_ho = predicted.copy()
             else:  # followed while this side carries it all, frozen once it is shared
+                follow = approach_weight(alpha_g, model.alpha_full, model.alpha_zero)
                 self._p_partner_ho += follow * (predicted - self._p_partner_ho)
             self._p_ho = self._p_partner_ho + self._offset
-        if not self._started or self._p_ho is None or sensing.partner_p is None:
+            self._p_partner_ho_t = tuple(self._p_partner_ho.tolist())
+            self._p_ho_t = tuple(self._p_ho.tolist())
+        partner_p = sensing.partner_p
+        if not self._started or self._p_ho is None or partner_p is None:
             return self._hold(obs, alpha)
         p = obs.p_world_ee
         if self._yaw is None:
-            self._yaw = self._handover_frame(p, sensing.partner_p)
+            self._yaw = self._handover_frame(p, partner_p)
         c, sn = self._yaw  # world = R model, R = [[c, -s], [s, c]] about z
         x, y, zz = p.tolist()
-        h0, h1, h2 = self._p_ho.tolist()
+        h0, h1, h2 = self._p_ho_t
         dx, dy = x - h0, y - h1
         p_rel = (c * dx + sn * dy, -sn * dx + c * dy, zz - h2)
         q_rel = _quat_rel(self._q_ho_conj_t, obs.q_world_ee.tolist())
         ds = self._ds
-        if self._giver:
+        if giver:
             assert isinstance(ds, GiverDS)
-            tick = ds.step(p_rel, q_rel, alpha_g, self._u, alpha_dot_g=self._alpha_dot)
+            tick = ds.step(p_rel, q_rel, alpha_g, self._u, alpha_dot_g=alpha_dot)
         else:
             assert isinstance(ds, ReceiverDS)
-            assert self._p_partner_ho is not None
-            g0, g1, g2 = (sensing.partner_p - self._p_partner_ho).tolist()
+            o0, o1, o2 = self._p_partner_ho_t
+            g0, g1, g2 = partner_p.tolist()
+            g0, g1, g2 = g0 - o0, g1 - o1, g2 - o2
             g_rel = (c * g0 + sn * g1, -sn * g0 + c * g1, g2)
             u0, u1, u2 = sensing.partner_v.tolist()
             v_g = (c * u0 + sn * u1, -sn * u0 + c * u1, u2)
-            z = z_of(g_rel, alpha_g, alpha_full=model.alpha_full, alpha_zero=model.alpha_zero)
+            z, z_dot = z_and_z_dot_of(
+                g_rel, v_g, alpha_g, alpha_dot,
+                alpha_full=model.alpha_full, alpha_zero=model.alpha_zero,
+            )  # fmt: skip
             # Wait short of the grasp point along the approach axis while the giver
             # is away; advance onto it as the giver arrives (continuous in z).
-            back = self.params.pregrasp_m * smoothstep(z / self.params.pregrasp_z_m)
+            back = self._pregrasp_m * smoothstep(z / self._pregrasp_z_m)
             a0, a1, a2 = self._axis_t
             p_rel = (
                 p_rel[0] + back * (c * a0 + sn * a1),
                 p_rel[1] + back * (-sn * a0 + c * a1),
                 p_rel[2] + back * a2,
             )
-            z_dot = z_dot_of(
-                g_rel, v_g, alpha_g, self._alpha_dot,
-                alpha_full=model.alpha_full, alpha_zero=model.alpha_zero,
-            )  # fmt: skip
             tick = ds.step(p_rel, q_rel, z, self._u, z_dot=z_dot)
-        self._u = max(0.0, self._u + tick.grip_rate * self._dt)
+        self._u = max(0.0, self._u + tick.grip_rate * dt)
         grip = self._grip_command(alpha, p_rel, obs.finger_normal_N, obs.gripper_width_m)
         v0, v1, v2 = tick.v.tolist()
         speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-        scale = 1.0 if speed <= self.params.max_speed_mps else self.params.max_speed_mps / speed
+        v_max = self._max_speed
+        scale = 1.0 if speed <= v_max else v_max / speed
         v0, v1, v2 = v0 * scale, v1 * scale, v2 * scale
         twist = np.array((c * v0 - sn * v1, sn * v0 + c * v1, v2, 0.0, 0.0, 0.0))
         ff = np.zeros(6)
@@ -350,7 +373,7 @@ class FluidController:
         elif alpha_g > 0.02:
             self.phase = "passing"
         else:
-            self.phase = "released" if self._giver else "holding"
+            self.phase = "released" if giver else "holding"
         return Command(
             p_world_target=p.copy(),  # no linear stiffness: velocity tracking (V-B)
             q_world_target=self._q_ho,
@@ -397,7 +420,7 @@ class FluidController:
             # should be closing, exactly 0 away from the object.
             x, y, zz = p_rel
             d = math.sqrt(x * x + y * y + zz * zz)
-            ramp = (p.close_far_m - d) / (p.close_far_m - p.close_near_m)
+            ramp = (p.close_far_m - d) / self._close_width_m
             if finger_normal_N is not None:
                 f = finger_normal_N.tolist()
                 if f and all(map(math.isfinite, f)):
@@ -408,7 +431,7 @@ class FluidController:
                     self._touch = min(min(f) / p.contact_force_N, 1.0) * apart
             close = max(0.0 if ramp < 0.0 else min(ramp, 1.0), self._touch)
             grip = max(grip, p.grip_force_N) * close
-        return min(grip, p.grip_force_N * 1.5)
+        return min(grip, self._grip_max)
 
     _HOLD_STIFFNESS = (600.0, 600.0, 600.0, 30.0, 30.0, 30.0)  # the threshold baseline's hold
 

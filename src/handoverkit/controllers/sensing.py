@@ -66,6 +66,7 @@ class RobotSensing:
         self.predictor = HandoverPosePredictor(HandoverPoseParams(), compiled=compiled)
         dt = float(context.dt_s)
         self._dt = dt
+        self._inv_dt = 1.0 / dt
         self._accel_gain = dt / (accel_filter_s + dt)
         self._tau_partner = float(partner_velocity_filter_s)
         self.reset()
@@ -109,7 +110,16 @@ class RobotSensing:
             if self.partner_p is not None and math.isfinite(self._stamp):
                 dt = partner.stamp_s - self._stamp
                 k = dt / (self._tau_partner + dt)
-                self.partner_v = self.partner_v + k * ((p - self.partner_p) / dt - self.partner_v)
+                p0, p1, p2 = p.tolist()
+                q0, q1, q2 = self.partner_p.tolist()
+                v0, v1, v2 = self.partner_v.tolist()
+                self.partner_v = np.array(
+                    (
+                        v0 + k * ((p0 - q0) / dt - v0),
+                        v1 + k * ((p1 - q1) / dt - v1),
+                        v2 + k * ((p2 - q2) / dt - v2),
+                    )
+                )
             self._stamp = partner.stamp_s
             self.partner_p = p
             self.partner_new = True
@@ -142,13 +152,25 @@ class RobotSensing:
             self.calibrated = True
 
     def _hand_acceleration(self, twist: np.ndarray) -> np.ndarray:
-        """``[a; omega_dot]`` ``(6,)``: the twist, differenced and low-passed (Python floats)."""
+        """``[a; omega_dot]`` ``(6,)``: the twist, differenced and low-passed (Python floats).
+
+        Unrolled: a loop over the six axes costs more than their arithmetic.
+        """
         v = twist.tolist()
         last = self._twist_last
         self._twist_last = v
         a = self._accel
         if last is not None and all(map(math.isfinite, v)):
-            k, inv_dt = self._accel_gain, 1.0 / self._dt
-            for i in range(6):
-                a[i] += k * ((v[i] - last[i]) * inv_dt - a[i])
+            k, inv_dt = self._accel_gain, self._inv_dt
+            v0, v1, v2, v3, v4, v5 = v
+            l0, l1, l2, l3, l4, l5 = last
+            a0, a1, a2, a3, a4, a5 = a
+            a = self._accel = [
+                a0 + k * ((v0 - l0) * inv_dt - a0),
+                a1 + k * ((v1 - l1) * inv_dt - a1),
+                a2 + k * ((v2 - l2) * inv_dt - a2),
+                a3 + k * ((v3 - l3) * inv_dt - a3),
+                a4 + k * ((v4 - l4) * inv_dt - a4),
+                a5 + k * ((v5 - l5) * inv_dt - a5),
+            ]
         return np.array(a)

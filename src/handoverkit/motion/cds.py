@@ -123,9 +123,15 @@ linear interpolation is within :data:`TABLE_TOL` of the GMR at every cell's
 midpoint; ``g'`` is the slope of the cell. Outside the fitted domain
 (``alpha`` in ``[0, 1]``, ``z`` in ``[-1, z_max]``) the end values are held
 (slope 0) instead of extrapolating a component's line. Everything else is
-float arithmetic. ``benchmarks/bench_cds.py`` times both paths (a whole tick
-is about two single GMR queries' worth on the numpy path, a bit more than one
-compiled).
+float arithmetic. Where numba is enabled the whole tick (the three table
+lookups, the packed GMR sums, the corrections, bounds and feed-forwards) is
+one compiled call, :func:`_role_tick_kernel`, taking the query as one tuple
+of floats and the role's tables and constants packed in one vector
+(:data:`TICK_LAYOUT`): the float helpers it calls are compiled from the same
+source as the Python tick's, so its results equal the Python tick with the
+compiled GMR sums (:meth:`_RoleDS._tick_reference`) bit for bit (tested).
+``benchmarks/bench_cds.py`` times both paths; ``benchmarks/bench_fluid.py``
+the controller around them.
 
 Bad input. Positions, load share, ``z``, rates and grip must be finite,
 quaternions unit (within 1e-6): the tick checks them with a few float
@@ -178,6 +184,7 @@ __all__ = [
     "lyapunov_corrected",
     "smoothstep",
     "speed_bounded",
+    "z_and_z_dot_of",
     "z_dot_of",
     "z_dot_of_batch",
     "z_of",
@@ -348,6 +355,34 @@ def z_dot_of(
     if not (px * px + py * py + pz * pz + vx * vx + vy * vy + vz * vz) < math.inf:
         raise InputError(f"z_dot_of: expected finite vectors, got {p_g_rel!r}, {v_g!r}")
     return _z_dot(px, py, pz, vx, vy, vz, a, ad, alpha_full, alpha_zero)
+
+
+def z_and_z_dot_of(
+    p_g_rel: Sequence[float] | np.ndarray,
+    v_g: Sequence[float] | np.ndarray,
+    alpha_g: float,
+    alpha_dot_g: float = 0.0,
+    *,
+    alpha_full: float = ALPHA_FULL,
+    alpha_zero: float = ALPHA_ZERO,
+) -> tuple[float, float]:
+    """``(z_of(p_g_rel, alpha_g), z_dot_of(p_g_rel, v_g, alpha_g, alpha_dot_g))`` in one call.
+
+    The same two floats, with the checks of both done once (a robot
+    receiver's tick needs both).
+
+    Raises:
+        InputError: wrong lengths or anything not finite.
+    """
+    px, py, pz = _three("z_and_z_dot_of", "p_g_rel", p_g_rel)
+    vx, vy, vz = _three("z_and_z_dot_of", "v_g", v_g)
+    a = _finite("z_and_z_dot_of", "alpha_g", alpha_g)
+    ad = _finite("z_and_z_dot_of", "alpha_dot_g", alpha_dot_g)
+    d2 = px * px + py * py + pz * pz
+    if not (d2 + vx * vx + vy * vy + vz * vz) < math.inf:
+        raise InputError(f"z_and_z_dot_of: expected finite vectors, got {p_g_rel!r}, {v_g!r}")
+    z = _z(math.sqrt(d2), a, alpha_full, alpha_zero)
+    return z, _z_dot(px, py, pz, vx, vy, vz, a, ad, alpha_full, alpha_zero)
 
 
 def _batch_inputs(
@@ -1473,7 +1508,12 @@ class FluidTick(NamedTuple):
 
 
 class _RoleDS:
-    """The arm, angular and grip systems of one role, with a fused tick (:meth:`_tick`)."""
+    """The arm, angular and grip systems of one role, with a fused tick (:meth:`_tick`).
+
+    The tick is :meth:`_tick_reference` in Python floats, or, when the
+    :class:`GMRStack` is compiled, the same in one call of
+    :func:`_role_tick_kernel`.
+    """
 
     _where = "RoleDS"
 
@@ -1525,6 +1565,10 @@ class _RoleDS:
         self._rho_u, self._floor_u, self._gain_u = self.grip.rho, self.grip.floor, self.grip.gain
         self._u_dot_max = self.grip.rate_max
         self._alpha_full, self._alpha_zero = model.alpha_full, model.alpha_zero
+        self.compiled = self.stack.compiled
+        """Whether the tick runs as one numba kernel (:func:`_role_tick_kernel`)."""
+        if self.compiled:
+            self._kernel_params, self._kernel_at = _pack_role_tick(self)
 
     def _tick(
         self,
@@ -1541,7 +1585,47 @@ class _RoleDS:
         """The fused evaluation: ``s`` the arm's master value, ``z`` for angular and grip.
 
         ``z_dot=None`` (the giver) computes ``z_dot`` from the arm's own velocity.
+        Compiled: one call of :func:`_role_tick_kernel`; a ``q_rel`` or ``grip_N``
+        that is not numbers, or any input the kernel refuses, runs
+        :meth:`_tick_reference` instead, which raises its error.
         """
+        if self.compiled:
+            try:
+                qw, qx, qy, qz = _four(self._where, "q_rel", q_rel)
+                g = 0.0 if grip_N is None else float(grip_N)
+            except (InputError, TypeError, ValueError):
+                return self._tick_reference(px, py, pz, q_rel, s, s_dot, z, z_dot, grip_N)
+            query = (
+                px, py, pz, qw, qx, qy, qz, s, s_dot, z,
+                0.0 if z_dot is None else z_dot, g, 0.0 if grip_N is None else 1.0,
+            )  # fmt: skip
+            code, v0, v1, v2, w0, w1, w2, u_dot, target, zd = _role_tick_kernel(
+                query,
+                self._kernel_params,
+                self._kernel_at,
+                self.stack._compact,
+                self.stack._comp_model,
+                self.stack._log_norm,
+            )
+            if code == 0:
+                return FluidTick(
+                    np.array((v0, v1, v2)), np.array((w0, w1, w2)), u_dot, target, z, zd
+                )
+        return self._tick_reference(px, py, pz, q_rel, s, s_dot, z, z_dot, grip_N)
+
+    def _tick_reference(
+        self,
+        px: float,
+        py: float,
+        pz: float,
+        q_rel: object,
+        s: float,
+        s_dot: float,
+        z: float,
+        z_dot: float | None,
+        grip_N: float | None,
+    ) -> FluidTick:
+        """:meth:`_tick` in Python floats (the GMR sums through :class:`GMRStack`)."""
         (gx, gy, gz), (dgx, dgy, dgz) = self._g_arm._at(s)
         x0, x1, x2 = px - gx, py - gy, pz - gz
         if not x0 * x0 + x1 * x1 + x2 * x2 <= self._limit2:  # NaN and overflow fail
@@ -1593,6 +1677,211 @@ class _RoleDS:
         return FluidTick(np.array((v0, v1, v2)), np.array(omega), u_dot, target, z, z_dot)
 
 
+# --------------------------------------------------------------------------- the compiled tick
+
+# The tick's float helpers, compiled from the same source (their Python versions are the
+# reference path's; without numba these are the Python functions themselves).
+_corrected3_kernel = jit.njit(_corrected3)
+_bounded3_kernel = jit.njit(_bounded3)
+_corrected1_kernel = jit.njit(_corrected1)
+_bounded1_kernel = jit.njit(_bounded1)
+_jl3_kernel = jit.njit(_jl3)
+_z_dot_kernel = jit.njit(_z_dot)
+_quat_of_rotvec_kernel = jit.njit(_quat_of_rotvec)
+
+TICK_LAYOUT = jit.Layout(
+    params=(
+        ("arm_table", ("n_arm",)),  # g(s), packed by _pack_table (m, m per unit of s)
+        ("rot_table", ("n_rot",)),  # g_o(z), rad
+        ("grip_table", ("n_grip",)),  # g_h(z) before its clip, N
+        ("f_zero", (7,)),  # GMR(0) of f_arm (m/s), f_angular (rad/s), f_grip (N/s)
+        ("arm_law", (4,)),  # rho (1/s), floor (m/s), gain (1/s), v_max (m/s)
+        ("angular_law", (4,)),  # rho, floor (rad/s), gain, w_max (rad/s)
+        ("grip_law", (5,)),  # rho, floor (N/s), gain, u_dot_max (N/s), grip_max (N)
+        ("limits", (2,)),  # largest |x~|^2 (m^2) and |u~| (N) of a query
+        ("z_law", (3,)),  # alpha_full, alpha_zero, 1 when z_dot comes from the arm (giver)
+        ("stack", (1,)),  # the GMRStack's input width di
+    ),
+)  # fmt: skip
+"""The packed ``params`` of :func:`_role_tick_kernel` (table sizes per model)."""
+
+_ARM_TABLE, _ROT_TABLE, _GRIP_TABLE, _F_ZERO = map(
+    TICK_LAYOUT.index, ("arm_table", "rot_table", "grip_table", "f_zero")
+)
+_ARM_LAW, _ANGULAR_LAW, _GRIP_LAW, _LIMITS, _Z_LAW, _STACK = map(
+    TICK_LAYOUT.index, ("arm_law", "angular_law", "grip_law", "limits", "z_law", "stack")
+)
+_TABLE_HEAD = 5  # lo, hi, 1 / h, h, cells: then the values (cells + 1, d), the slopes (cells, d)
+
+
+def _pack_table(table: TabulatedConditional) -> np.ndarray:
+    """A table as :func:`_lookup_kernel` reads it (its grid, values and slopes)."""
+    cells = table._last
+    head = np.array((table.lo, table.hi, table._inv_h, table._step, float(cells)))
+    return np.concatenate((head, table.values.ravel(), table.slopes.ravel()))
+
+
+def _pack_role_tick(ds: _RoleDS) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's ``params`` and offsets ``at`` of one role's systems (both read-only)."""
+    tables = [_pack_table(t) for t in (ds._g_arm, ds._g_rot, ds.grip.attractor_table)]
+    sizes = {"n_arm": tables[0].size, "n_rot": tables[1].size, "n_grip": tables[2].size}
+    at = TICK_LAYOUT.offsets(**sizes)
+    params = np.zeros(TICK_LAYOUT.size("params", **sizes))
+    pv = TICK_LAYOUT.views("params", params, at, **sizes)
+    pv["arm_table"][...], pv["rot_table"][...], pv["grip_table"][...] = tables
+    pv["f_zero"][...] = (ds._a0, ds._a1, ds._a2, ds._w0, ds._w1, ds._w2, ds._u0)
+    pv["arm_law"][...] = (ds._rho_v, ds._floor_v, ds._gain_v, ds._v_max)
+    pv["angular_law"][...] = (ds._rho_w, ds._floor_w, ds._gain_w, ds._w_max)
+    pv["grip_law"][...] = (ds._rho_u, ds._floor_u, ds._gain_u, ds._u_dot_max, ds.grip.grip_max)
+    pv["limits"][...] = (ds._limit2, ds._x_limit)
+    pv["z_law"][...] = (ds._alpha_full, ds._alpha_zero, 1.0 if isinstance(ds, GiverDS) else 0.0)
+    pv["stack"][...] = ds.stack._di
+    for arr in (params, at):
+        arr.flags.writeable = False
+    return params, at
+
+
+@jit.njit
+def _lookup_kernel(
+    params: np.ndarray, o: int, d: int, s: float
+) -> tuple[float, float, float, float, float, float]:
+    """:meth:`TabulatedConditional._at` of the table packed at ``params[o:]`` (``d`` 1 or 3).
+
+    Returns the value and the slope, 3 floats each (padded with 0 when ``d`` is 1).
+    """
+    lo, hi, inv_h, step = params[o], params[o + 1], params[o + 2], params[o + 3]
+    cells = int(params[o + 4])
+    values = o + _TABLE_HEAD
+    row, h, cell = cells, 0.0, -1  # held at an end: slope 0
+    if not s >= hi:
+        u = (s - lo) * inv_h
+        if u <= 0.0:
+            row = 0
+        else:
+            i = int(u)
+            if i < cells:
+                row, h, cell = i, (u - i) * step, i
+    a = values + row * d
+    if cell < 0:
+        if d == 1:
+            return params[a], 0.0, 0.0, 0.0, 0.0, 0.0
+        return params[a], params[a + 1], params[a + 2], 0.0, 0.0, 0.0
+    c = values + (cells + 1) * d + cell * d
+    if d == 1:
+        return params[a] + h * params[c], 0.0, 0.0, params[c], 0.0, 0.0
+    return (
+        params[a] + h * params[c],
+        params[a + 1] + h * params[c + 1],
+        params[a + 2] + h * params[c + 2],
+        params[c],
+        params[c + 1],
+        params[c + 2],
+    )
+
+
+@jit.njit
+def _role_tick_kernel(
+    query: tuple[float, ...],
+    params: np.ndarray,
+    at: np.ndarray,
+    compact: np.ndarray,
+    comp_model: np.ndarray,
+    log_norm: np.ndarray,
+) -> tuple[int, float, float, float, float, float, float, float, float, float]:
+    """:meth:`_RoleDS._tick_reference`, compiled: one role's whole tick in one call.
+
+    Args:
+        query: ``(px, py, pz, qw, qx, qy, qz, s, s_dot, z, z_dot, grip_N, has_grip)``
+            (``z_dot`` unused when ``z_law`` says the arm gives it; ``grip_N``
+            unused when ``has_grip`` is 0).
+        params, at: the role's packed parameters (:data:`TICK_LAYOUT`, :func:`_pack_role_tick`).
+        compact, comp_model, log_norm: the role's :class:`GMRStack` tables
+            (:func:`_stack_sums_kernel`).
+
+    Returns:
+        ``(code, v (3), omega (3), u_dot, g_h(z), z_dot)``: ``code`` 0, or for a
+        query the reference refuses (the rest then meaningless) 1 a position
+        beyond the GMR's range, 2 a non-unit ``q_rel``, 3 a bad grip force.
+    """
+    px, py, pz, qw, qx, qy, qz, s, s_dot, z, z_dot, grip_N, has_grip = query
+    p = params
+    gx, gy, gz, dgx, dgy, dgz = _lookup_kernel(p, at[_ARM_TABLE], 3, s)
+    x0, x1, x2 = px - gx, py - gy, pz - gz
+    o_lim = at[_LIMITS]
+    if not x0 * x0 + x1 * x1 + x2 * x2 <= p[o_lim]:  # NaN and overflow fail
+        return 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    r0, r1, r2, dr0, dr1, dr2 = _lookup_kernel(p, at[_ROT_TABLE], 3, z)
+    aw, ax, ay, az = _quat_of_rotvec_kernel(r0, r1, r2)
+    ok, e0, e1, e2 = quat_error_scalars(qw, qx, qy, qz, aw, ax, ay, az)
+    if not ok:
+        return 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    o_gl = at[_GRIP_LAW]
+    grip_max = p[o_gl + 4]
+    u, _, _, du, _, _ = _lookup_kernel(p, at[_GRIP_TABLE], 1, z)
+    if u <= 0.0:  # GripDS._target: the clip to [0, grip_max]
+        target, slope_u = 0.0, 0.0
+    elif u >= grip_max:
+        target, slope_u = grip_max, 0.0
+    else:
+        target, slope_u = u, du
+    xu = 0.0
+    if has_grip != 0.0:
+        if not -math.inf < grip_N < math.inf:
+            return 3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        xu = grip_N - target
+        if not abs(xu) <= p[o_lim + 1]:
+            return 3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    v = np.empty(compact.shape[2])
+    v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7] = x0, x1, x2, e0, e1, e2, xu, 1.0
+    di = int(p[at[_STACK]])
+    sums = _stack_sums_kernel(compact, comp_model, log_norm, di, v)
+    w = compact.shape[1]  # _unpack
+    inv = 1.0 / sums[w - 1]
+    f0, f1, f2 = sums[di] * inv, sums[di + 1] * inv, sums[di + 2] * inv
+    inv = 1.0 / sums[2 * w - 1]
+    h0, h1, h2 = sums[w + di] * inv, sums[w + di + 1] * inv, sums[w + di + 2] * inv
+    fu = sums[2 * w + di] / sums[3 * w - 1]
+    o_f0, o_al, o_wl, o_z = at[_F_ZERO], at[_ARM_LAW], at[_ANGULAR_LAW], at[_Z_LAW]
+    c0, c1, c2 = _corrected3_kernel(
+        x0, x1, x2, f0 - p[o_f0], f1 - p[o_f0 + 1], f2 - p[o_f0 + 2],
+        p[o_al], p[o_al + 1], p[o_al + 2],
+    )  # fmt: skip
+    v0, v1, v2 = _bounded3_kernel(dgx * s_dot + c0, dgy * s_dot + c1, dgz * s_dot + c2, p[o_al + 3])
+    if p[o_z + 2] != 0.0:
+        z_dot = _z_dot_kernel(px, py, pz, v0, v1, v2, s, s_dot, p[o_z], p[o_z + 1])
+    c0, c1, c2 = _corrected3_kernel(
+        e0, e1, e2, h0 - p[o_f0 + 3], h1 - p[o_f0 + 4], h2 - p[o_f0 + 5],
+        p[o_wl], p[o_wl + 1], p[o_wl + 2],
+    )  # fmt: skip
+    a0, a1, a2 = _jl3_kernel(r0, r1, r2, dr0 * z_dot, dr1 * z_dot, dr2 * z_dot)
+    w0, w1, w2 = _bounded3_kernel(a0 + c0, a1 + c1, a2 + c2, p[o_wl + 3])
+    u_dot = 0.0
+    if has_grip != 0.0:
+        c = _corrected1_kernel(xu, fu - p[o_f0 + 6], p[o_gl], p[o_gl + 1], p[o_gl + 2])
+        u_dot = _bounded1_kernel(slope_u * z_dot + c, p[o_gl + 3])
+    return 0, v0, v1, v2, w0, w1, w2, u_dot, target, z_dot
+
+
+def _warm_up_role_tick() -> None:
+    """Compile the kernel for the argument types a :class:`_RoleDS` passes (read-only tables)."""
+    table = np.zeros(_TABLE_HEAD + 1 * 3)  # one node, no cell: held everywhere
+    sizes = {"n_arm": table.size, "n_rot": table.size, "n_grip": _TABLE_HEAD + 1}
+    at = TICK_LAYOUT.offsets(**sizes)
+    params = np.zeros(TICK_LAYOUT.size("params", **sizes))
+    params[at[_LIMITS] : at[_LIMITS] + 2] = 1.0
+    params[at[_STACK]] = 3.0
+    compact = np.zeros((3, 7, 8))
+    compact[:, 6, 7] = 1.0  # each denominator 1
+    comp_model, log_norm = np.arange(3, dtype=np.int64), np.zeros(3)
+    for arr in (params, at, compact, comp_model, log_norm):
+        arr.flags.writeable = False
+    query = (0.0,) * 3 + (1.0,) + (0.0,) * 9
+    _role_tick_kernel(query, params, at, compact, comp_model, log_norm)
+
+
+jit.on_warm_up(_warm_up_role_tick)
+
+
 class GiverDS(_RoleDS):
     """The giver's systems: arm over ``alpha_g`` (eq. 8), angular and grip over ``z``.
 
@@ -1604,8 +1893,9 @@ class GiverDS(_RoleDS):
 
     Args:
         model: the learned model.
-        compiled: evaluate the three GMRs with the numba kernel (``None``:
-            :data:`handoverkit.jit.ENABLED`; the numpy path is its reference).
+        compiled: run the tick as one numba kernel (``None``:
+            :data:`handoverkit.jit.ENABLED`; the Python tick with the numpy
+            GMR sums is its reference).
 
     Raises:
         ConfigError: ``model`` is not a FluidModel.

@@ -244,3 +244,33 @@ def test_run_takes_a_model_file_and_refuses_a_missing_one(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "none.json" in err and err.count("\n") == 1
     assert DEFAULT_MODEL_FILE == "fluid_model.json"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "case",
+    [
+        {"human_profile": "late"},
+        {"human_profile": "hasty"},
+        {"human_profile": "firm"},
+        {"object_mass_scale": 2.0},
+        {"object_friction_scale": 0.5},
+    ],
+    ids=["late", "hasty", "firm", "heavy", "slippery"],
+)
+def test_the_fluid_giver_never_drops_the_object_against_off_nominal_partners(case):
+    # Issue 8 section 4: people outside the nominal ranges, and an object heavier or more
+    # slippery than the robot is told; benchmarks/bench_robustness.py runs more seeds.
+    from handoverkit.runner import RunOptions, run
+    from handoverkit.workers import trial_seed
+
+    res = run(
+        RunOptions(
+            scenario="r2h",
+            overrides={"seed": trial_seed(0, 0), "controller": "fluid", **case},
+            progress=False,
+        )
+    )
+    m = res.metrics
+    assert m["failure"] != "drop", m
+    assert m["success"], m

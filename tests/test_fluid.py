@@ -274,3 +274,42 @@ def test_the_fluid_giver_never_drops_the_object_against_off_nominal_partners(cas
     m = res.metrics
     assert m["failure"] != "drop", m
     assert m["success"], m
+
+
+def test_a_receiver_carries_nothing_its_fingertips_do_not_touch():
+    ctrl = FluidController(context(Role.RECEIVER), default_model())
+    ctrl.reset(obs(0.0, START))
+    # Its wrist F/T reads 30 % of the weight: the moving hand's inertia, not the object.
+    fake = FakeSensing(0.3, np.array([0.9, 0.0, 0.9]))
+    ctrl._sensing = fake  # type: ignore[assignment]
+    ctrl.step(obs(0.8, START, ("go",)))
+    empty = dataclasses.replace(obs(0.9, START), finger_normal_N=np.zeros(2))
+    cmd = ctrl.step(empty)
+    assert cmd.signals["alpha_hat"] == 0.0 and cmd.wrench_ff[2] == 0.0
+    assert cmd.signals["z"] >= 0.0  # z stays on the approach branch
+    # Fingers pressing the object (the observation's 20 N per pad): the share counts.
+    cmd = ctrl.step(obs(0.901, START))
+    W = get_object("bottle").weight_N
+    assert cmd.signals["alpha_hat"] == pytest.approx(0.3)
+    assert cmd.wrench_ff[2] == pytest.approx(0.3 * W)
+
+
+@pytest.mark.parametrize("offset", [(0.0, 0.0, -0.10), (0.0, 0.08, 0.0), (0.0, -0.05, 0.12)])
+def test_an_approaching_receiver_is_steered_onto_its_approach_axis(offset):
+    ctrl = FluidController(context(Role.RECEIVER), default_model())
+    ctrl.reset(obs(0.0, START))
+    fake = FakeSensing(0.0, np.array([0.9, 0.0, 0.9]))
+    ctrl._sensing = fake  # type: ignore[assignment]
+    ctrl.step(obs(0.8, START, ("go",)))
+    assert ctrl._p_ho is not None
+    axis = np.array([1.0, 0.0, 0.0])  # TCP z at the start orientation: world +x
+    np.testing.assert_allclose(ctrl.context.approach_axis, axis, atol=1e-12)
+    # 20 cm short of the grasp point along the axis, and off the axis by the offset.
+    p = ctrl._p_ho - 0.2 * axis + np.array(offset)
+    v = ctrl.step(dataclasses.replace(obs(0.9, p), finger_normal_N=np.zeros(2))).twist_target[:3]
+    off = np.array(offset)
+    # The part of the velocity across the axis points back onto it.
+    across = v - (v @ axis) * axis
+    assert across @ off < 0.0
+    unit = across / np.linalg.norm(across)
+    np.testing.assert_allclose(unit, -off / np.linalg.norm(off), atol=0.05)

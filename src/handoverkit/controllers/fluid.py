@@ -56,6 +56,18 @@ Every tick, from sensed signals only:
    parallel gripper must close to take any load; the demonstrated human
    receiver's grip rises only as ``alpha_g`` falls, which a robot cannot
    reach without closing first; a missing pad sample keeps the last value).
+7. **A receiver's share and approach.** A receiver carries nothing its
+   fingertips do not touch: its load share is the F/T's times that contact
+   term (in [0, 1], the same as the closing's), because a hand moving at
+   0.5 m/s reads 0.1-0.3 of a bottle's weight in its wrist F/T from inertia
+   the hand model does not remove, which flipped ``z`` onto its passing
+   branch. And while the giver still carries the load (the weight ``w`` of
+   the handover poses above), the learned arm velocity keeps only its part
+   along the approach axis, and the hand is steered onto the axis through
+   its (pre)grasp point (``align_gain_per_s`` times the distance off it),
+   blended back to the learned motion as the load is shared: the learned
+   approach is a person's hand rising from the hip onto the handle, which a
+   parallel gripper starting above and behind followed under the object.
 
 Phase-less: no threshold switches anything in the loop. The load share moves
 the attractors and the grip continuously, so the robot may still be moving
@@ -153,6 +165,8 @@ class FluidParams:
         orientation_stiffness: the hand holds its handover orientation with
             this stiffness, N m/rad (module docstring: the demonstrations'
             hand frames are human hands).
+        align_gain_per_s: an approaching receiver's speed toward its approach
+            axis per metre off it, 1/s (module docstring, item 7).
     """
 
     model: str | None = None
@@ -166,6 +180,7 @@ class FluidParams:
     alpha_filter_s: float = 0.05  # s
     max_speed_mps: float = 0.5  # m/s
     orientation_stiffness: float = 30.0  # N m/rad, the threshold baseline's
+    align_gain_per_s: float = 4.0  # 1/s
 
     def __post_init__(self) -> None:
         if self.model is not None:
@@ -176,7 +191,7 @@ class FluidParams:
             object.__setattr__(self, "model", os.fspath(self.model))
         for name in (
             "grip_force_N", "grip_safety", "alpha_filter_s", "max_speed_mps",
-            "orientation_stiffness", "contact_force_N", "pregrasp_z_m",
+            "orientation_stiffness", "contact_force_N", "pregrasp_z_m", "align_gain_per_s",
         ):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not (
@@ -239,6 +254,7 @@ class FluidController:
         self._pregrasp_m, self._pregrasp_z_m = p.pregrasp_m, p.pregrasp_z_m
         self._grip_max = p.grip_force_N * 1.5
         self._close_width_m = p.close_far_m - p.close_near_m
+        self._align_gain = p.align_gain_per_s
         obj = context.object
         mu = max(float(obj.friction[0]), 0.05)
         self._floor_per_alpha = self.params.grip_safety * obj.mass_kg * GRAVITY_MPS2 / (2.0 * mu)
@@ -302,6 +318,11 @@ class FluidController:
         giver = self._giver
         alpha = sensing.alpha if sensing.calibrated else (1.0 if giver else 0.0)
         alpha = 0.0 if alpha < 0.0 else (1.0 if alpha > 1.0 else alpha)
+        if not giver:
+            # A receiver carries nothing its fingertips do not touch (before they do,
+            # its wrist F/T reads the moving hand's unmodelled inertia as load).
+            self._sense_touch(obs.finger_normal_N, obs.gripper_width_m)
+            alpha *= self._touch
         alpha_g = alpha if giver else 1.0 - alpha
         k, dt = self._alpha_gain, self._dt
         a_prev = self._alpha_g_f
@@ -335,6 +356,7 @@ class FluidController:
         if giver:
             assert isinstance(ds, GiverDS)
             tick = ds.step(p_rel, q_rel, alpha_g, self._u, alpha_dot_g=alpha_dot)
+            v0, v1, v2 = tick.v.tolist()
         else:
             assert isinstance(ds, ReceiverDS)
             o0, o1, o2 = self._p_partner_ho_t
@@ -357,9 +379,25 @@ class FluidController:
                 p_rel[2] + back * a2,
             )
             tick = ds.step(p_rel, q_rel, z, self._u, z_dot=z_dot)
+            v0, v1, v2 = tick.v.tolist()
+            # A parallel gripper must arrive along its approach axis; the learned
+            # approach is a person's hand rising from the hip. While the giver still
+            # carries the load, the DS sets the progress along the axis and the hand
+            # is steered onto the axis through its (pre)grasp point; as the load is
+            # shared the learned motion takes over (continuous in alpha_g).
+            w = approach_weight(alpha_g, model.alpha_full, model.alpha_zero)
+            if w > 0.0:
+                b0, b1, b2 = c * a0 + sn * a1, -sn * a0 + c * a1, a2  # the axis, model frame
+                x0, x1, x2 = p_rel
+                ea = x0 * b0 + x1 * b1 + x2 * b2
+                va = v0 * b0 + v1 * b1 + v2 * b2
+                k = self._align_gain
+                q0 = va * b0 - k * (x0 - ea * b0)
+                q1 = va * b1 - k * (x1 - ea * b1)
+                q2 = va * b2 - k * (x2 - ea * b2)
+                v0, v1, v2 = v0 + w * (q0 - v0), v1 + w * (q1 - v1), v2 + w * (q2 - v2)
         self._u = max(0.0, self._u + tick.grip_rate * dt)
-        grip = self._grip_command(alpha, p_rel, obs.finger_normal_N, obs.gripper_width_m)
-        v0, v1, v2 = tick.v.tolist()
+        grip = self._grip_command(alpha, p_rel)
         speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
         v_max = self._max_speed
         scale = 1.0 if speed <= v_max else v_max / speed
@@ -403,13 +441,23 @@ class FluidController:
         yaw = math.atan2(float(d[1]), float(d[0]))
         return math.cos(yaw), math.sin(yaw)
 
-    def _grip_command(
-        self,
-        alpha: float,
-        p_rel: tuple[float, float, float],
-        finger_normal_N: np.ndarray | None,
-        width_m: float,
-    ) -> float:
+    def _sense_touch(self, finger_normal_N: np.ndarray | None, width_m: float) -> None:
+        """A receiver's finger-contact term in [0, 1] (the last valid one on a bad sample).
+
+        ``min_i f_n,i / contact_force_N`` clipped to [0, 1], faded out over the
+        last 1 cm before the fingers close 2 cm narrower than the object (pads
+        pressing each other are not the object).
+        """
+        if finger_normal_N is None:
+            return
+        f = finger_normal_N.tolist()
+        if f and all(map(math.isfinite, f)):
+            apart = (width_m - self._closed_on_nothing_m) / 0.01
+            apart = 0.0 if apart < 0.0 else (1.0 if apart > 1.0 else apart)
+            touch = min(min(f) / self.params.contact_force_N, 1.0) * apart
+            self._touch = touch if touch > 0.0 else 0.0
+
+    def _grip_command(self, alpha: float, p_rel: tuple[float, float, float]) -> float:
         """The gripper force: the mapped DS grip, the friction floor, a receiver's closing."""
         p = self.params
         mapped = p.grip_force_N * (self._u - self._u_empty) / self._u_span
@@ -421,14 +469,6 @@ class FluidController:
             x, y, zz = p_rel
             d = math.sqrt(x * x + y * y + zz * zz)
             ramp = (p.close_far_m - d) / self._close_width_m
-            if finger_normal_N is not None:
-                f = finger_normal_N.tolist()
-                if f and all(map(math.isfinite, f)):
-                    # The pads feel the object, not each other: counted only while
-                    # the fingers are apart by about the object's width.
-                    apart = (width_m - self._closed_on_nothing_m) / 0.01
-                    apart = 0.0 if apart < 0.0 else (1.0 if apart > 1.0 else apart)
-                    self._touch = min(min(f) / p.contact_force_N, 1.0) * apart
             close = max(0.0 if ramp < 0.0 else min(ramp, 1.0), self._touch)
             grip = max(grip, p.grip_force_N) * close
         return min(grip, self._grip_max)

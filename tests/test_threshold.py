@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -110,6 +112,17 @@ def test_bad_samples_never_open_the_hand():
         cmd = c.step(_obs(t + 0.001 * (k + 1), p, nan if k % 2 else None))
     assert c.phase == "wait" and cmd.grip_force_N == pytest.approx(20.0)
     assert cmd.signals["ft_bad_samples"] == 500
+
+
+def test_an_empty_or_bad_finger_sample_reads_as_missing():
+    # A hand reporting no pads, or a NaN pad, must not raise inside the loop: the
+    # receiver's contact tests (NaN compares False) then wait for a good sample.
+    from handoverkit.controllers.threshold import _finger_range
+
+    for fn in (np.array([]), np.array([math.nan, 1.0]), None):
+        lo, hi = _finger_range(fn)
+        assert math.isnan(lo) and math.isnan(hi)
+    assert _finger_range(np.array([2.0, 5.0])) == (2.0, 5.0)
 
 
 def test_receiver_reopens_after_closing_on_nothing():

@@ -425,10 +425,13 @@ def _norm(v: np.ndarray) -> float:
 
 
 def _finger_range(fn: np.ndarray | None) -> tuple[float, float]:
-    """Smallest and largest finger normal force; NaNs (compare False) when missing or not finite."""
+    """Smallest and largest finger normal force; NaNs (compare False) when missing, empty or
+    not finite."""
     if fn is None:
         return math.nan, math.nan
     f = fn.tolist()
+    if not f:
+        return math.nan, math.nan
     for x in f:
         if not math.isfinite(x):
             return math.nan, math.nan

@@ -2,7 +2,9 @@
 
 Each piece of per-tick numerics that measurably limits the simulation's
 real-time factor (the impedance law, the contact bookkeeping, the simulated
-person's arm, the estimators) keeps its numpy implementation as the
+person's arm, the estimators, the DMP step and LWR profiles of seed 001, the
+GMR sums and the whole tick of seed 000's coupled dynamical systems) keeps its
+numpy (or Python float) implementation as the
 reference and adds a kernel compiled with numba that computes the same thing.
 Equivalence tests compare the two on random and recorded inputs;
 ``benchmarks/bench_components.py`` prints both costs.

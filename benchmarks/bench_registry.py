@@ -12,17 +12,15 @@ One JSON line per finished trial: an interrupted run resumes where it stopped.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from handoverkit.objects import OBJECTS
-from handoverkit.progress import SimProgress
 from handoverkit.scenario import SCENARIOS
+from handoverkit.workers import read_jsonl, run_jsonl
 
 KEYS = ("success", "failure", "passing_time_s", "internal_force_mean_N", "real_time_factor")
 
@@ -62,10 +60,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", type=Path, default=Path("runs/bench_registry.jsonl"))
     args = ap.parse_args()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    rows = []
-    if args.out.exists():
-        rows = [json.loads(line) for line in args.out.read_text().splitlines() if line.strip()]
+    rows = read_jsonl(args.out)
     done = {(r["scenario"], r["object"], r["seed"], r["controller"]) for r in rows}
     jobs = [
         (sc, obj, seed, args.controller)
@@ -74,15 +69,7 @@ def main() -> None:
         for seed in range(args.seeds)
         if (sc, obj, seed, args.controller) not in done
     ]
-    if jobs:
-        bar = SimProgress(len(jobs), description="trials", unit="trials")
-        with ProcessPoolExecutor(args.workers) as pool, args.out.open("a") as fh:
-            for row in pool.map(_trial, jobs):
-                fh.write(json.dumps(row) + "\n")
-                fh.flush()
-                rows.append(row)
-                bar.update(1)
-        bar.close()
+    rows += run_jsonl(args.out, _trial, jobs, workers=args.workers)
     print(f"{'scenario':8s} {'object':13s} {'success':>8s} {'passing_s':>10s} {'f_int_N':>8s}")
     for sc in args.scenarios:
         for obj in args.objects:

@@ -29,18 +29,15 @@ trial: an interrupted run resumes where it stopped.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from handoverkit.progress import SimProgress
-from handoverkit.workers import trial_seed
+from handoverkit.workers import read_jsonl, run_jsonl, trial_seed
 
 CASES: dict[str, dict[str, Any]] = {
     "nominal": {},
@@ -85,10 +82,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("runs/bench_robustness.jsonl"))
     args = ap.parse_args()
     controllers = [c for c in args.controllers.split(",") if c]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    rows: list[dict[str, Any]] = []
-    if args.out.exists():
-        rows = [json.loads(line) for line in args.out.read_text().splitlines() if line.strip()]
+    rows = read_jsonl(args.out)
     done = {(r["scenario"], r["controller"], r["case"], r["seed"]) for r in rows}
     jobs = [
         (sc, ctrl, case, i, trial_seed(args.seed, i))
@@ -98,15 +92,7 @@ def main() -> None:
         for i in range(args.trials)
         if (sc, ctrl, case, trial_seed(args.seed, i)) not in done
     ]
-    if jobs:
-        bar = SimProgress(len(jobs), description="trials", unit="trials")
-        with ProcessPoolExecutor(args.workers) as pool, args.out.open("a") as fh:
-            for row in pool.map(_trial, jobs):
-                fh.write(json.dumps(row) + "\n")
-                fh.flush()
-                rows.append(row)
-                bar.update(1)
-        bar.close()
+    rows += run_jsonl(args.out, _trial, jobs, workers=args.workers)
     wanted = {trial_seed(args.seed, i) for i in range(args.trials)}
     print(
         f"{'scenario':8s} {'case':9s} {'controller':10s} {'success':>8s} "

@@ -482,3 +482,29 @@ def test_cli_resumes_a_finished_bench_and_prints_its_tables(tmp_path, capsys):
 
 def test_module_exports_exist():
     assert all(hasattr(bench, name) for name in bench.__all__)
+
+
+def test_jsonl_rows_survive_an_interrupted_write_and_resume_runs_only_what_is_missing(tmp_path):
+    from handoverkit.errors import FileFormatError
+    from handoverkit.workers import read_jsonl, run_jsonl
+
+    path = tmp_path / "runs" / "rows.jsonl"
+    assert read_jsonl(path) == []
+    jobs = [[("i", i), ("sq", i * i)] for i in range(3)]
+    new = run_jsonl(path, dict, jobs, workers=1)  # dict(pairs): any picklable function
+    assert new == [{"i": i, "sq": i * i} for i in range(3)]
+    assert read_jsonl(path) == new
+    # A run killed while writing leaves a torn last line: it is dropped, the rest kept.
+    with path.open("a") as fh:
+        fh.write('{"i": 3, "sq"')
+    assert read_jsonl(path) == new
+    assert path.read_text().count("\n") == 3 and path.read_text().endswith("}\n")
+    done = {r["i"] for r in read_jsonl(path)}
+    more = run_jsonl(path, dict, [[("i", i)] for i in range(5) if i not in done], workers=1)
+    assert more == [{"i": 3}, {"i": 4}] and len(read_jsonl(path)) == 5
+    # A damaged line before the last is not silently dropped.
+    lines = path.read_text().splitlines()
+    lines[1] = "not json"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(FileFormatError, match="line 2"):
+        read_jsonl(path)

@@ -746,6 +746,24 @@ def test_giver_gives_its_support_away_over_unload_s_then_holds_on_if_nobody_take
     assert all(c > 0.0 for c in ffs[i1:]) and c.grip_force_N > 0.0
 
 
+def test_a_giver_whose_load_nobody_takes_does_not_follow_its_hand_down() -> None:
+    # A felt share of 0.87 with the partner's hand near starts the transfer even when
+    # nobody holds (a hammer's head twists the fingertips): the giver unloads, but its
+    # catch height stops 5 cm below where it presented, so its arm still holds it.
+    obj = get_object("hammer")
+    W = obj.weight_N
+    pr = HumanParams(load_filter_s=0.0)
+    h, t, p = _giver_at_handover(pr, obj)
+    low = p - np.array([0.0, 0.0, 0.08])  # the hand has sunk 8 cm (within the spring's reach)
+    partner = low + obj.grasp_offset(False) - obj.grasp_offset(True)  # its hand went along
+    for _ in range(3000):
+        t += 0.001
+        c = h.step(_obs(t, low, tangential=0.87 * W, normal=5.0, partner=partner))
+        assert c.p_world_target[2] >= p[2] - 0.05 - pr.lower_m - 1e-9
+    assert c.phase == "transfer" and c.wrench_ff[2] == 0.0  # unloaded, still holding
+    assert c.p_world_target[2] > low[2] + 0.02 and c.grip_force_N > 0.0  # pushes it back up
+
+
 def test_reach_is_exactly_the_minimum_jerk_profile() -> None:
     # The behaviour evaluates the profile on scalars; it must be minimum_jerk's, bit for bit.
     obj = get_object("bottle")

@@ -94,7 +94,9 @@ transfer once it sees the partner's hand at the object's other grasp point
 seen it there for ``near_hold_s``. Its arm **gives way** to a lift,
 presenting or passing: the vertical spring only catches the hand if it
 sinks below a catch height (the highest reached, which drops by up to
-``lower_m`` as the share is given away: the giver lowers, seed 000 Fig. 7).
+``lower_m`` as the share is given away: the giver lowers, seed 000 Fig. 7;
+passing, it also follows the hand down, slowly and at most 5 cm below where
+the object was presented).
 In the transfer it **hands the load over**: its upward feed-forward follows
 the felt load down and never back up, and falls to nothing over ``unload_s``
 whatever the partner does (seed 000 II-A: 300-500 ms), so a partner that
@@ -104,9 +106,10 @@ load stays at most ``release_share`` of the weight (plus ``load_noise_N``),
 or the partner pulls with ``pull_release_N`` (seed 004 III-A: the receiver's
 move back is the cue to let go), for ``safety_grip_s`` with a positive grip
 (the post-unloading phase), it opens and retracts. If its load comes back for
-``abort_hold_s`` (counted once the partner had taken some of it, or once its
-own unloading is over: nobody took it), or the partner's hand leaves, it
-holds on again (the receiver aborted, seed 004 eq. 18).
+``abort_hold_s`` (to 95 % of the weight once the partner had taken some of
+it; or, its own unloading over, it still carries 90 %: nobody took it), or
+the partner's hand leaves, it holds on again (the receiver aborted, seed 004
+eq. 18).
 
 Why the giver yields instead of lowering its position target: both hands
 hold one rigid object, so a lower target would pull the object down against
@@ -234,6 +237,10 @@ _WITHDRAW_S = 0.5
 
 _REACH_AGAIN_S = 0.5
 """A receiver reaching again after an abort or an empty grasp takes this long, s."""
+
+_FOLLOW_DOWN_M = 0.05
+"""A passing giver's catch height follows its hand down at most this far below where it
+presented the object, m (a partner holding the object lower is followed that far)."""
 
 _BRUSH_M = 0.02
 """A toucher's brush sweeps this far below to this far above the grasp point, m."""
@@ -920,9 +927,12 @@ class SimulatedHuman:
             back = load >= 0.95 * W + pr.load_noise_N and not pulled
             if self.phase == "transfer":
                 self._share_min = min(self._share_min, share)
-                # The load came back: counted once the partner had taken some of it,
-                # or once this side has given its support away (then nobody took it).
-                back = back and (self._share_min < 0.9 or t - self._t_phase >= pr.unload_s)
+                # The load came back once the partner had taken some of it; or this
+                # side has given its support away and still carries (about) all of it:
+                # nobody took it.
+                if self._share_min >= 0.9:
+                    unloaded = t - self._t_phase >= pr.unload_s
+                    back = unloaded and load >= 0.9 * W and not pulled
             if back and self.phase == "transfer":
                 self._t_back = t if self._t_back is None else self._t_back
             else:
@@ -962,6 +972,11 @@ class SimulatedHuman:
                 # ... and the catch height follows the hand down, slowly (4 yield_s),
                 # so the giver never props the object above where the partner holds it.
                 h2 += 0.25 * a * (z - h2)
+                # ... but not further than _FOLLOW_DOWN_M below where it presented: a
+                # giver whose load nobody takes does not follow its own hand down.
+                floor = self._p_present[2] - _FOLLOW_DOWN_M
+                if h2 < floor:
+                    h2 = floor
                 # It hands the load over: its support falls to nothing over unload_s
                 # whatever the partner does, so a partner that only holds still gets it.
                 left = 1.0 - (t - self._t_phase) / pr.unload_s

@@ -59,7 +59,7 @@ Every tick, from sensed signals only:
 7. **A receiver's share and approach.** A receiver carries nothing its
    fingertips do not touch: its load share is the F/T's times that contact
    term (in [0, 1], the same as the closing's), because a hand moving at
-   0.5 m/s reads 0.1-0.3 of a bottle's weight in its wrist F/T from inertia
+   0.5 m/s read up to 0.36 of a bottle's weight in its wrist F/T from inertia
    the hand model does not remove, which flipped ``z`` onto its passing
    branch. And while the giver still carries the load (the weight ``w`` of
    the handover poses above), the learned arm velocity keeps only its part

@@ -12,6 +12,7 @@ model of ``z`` alone can know).
 from __future__ import annotations
 
 import ast
+import dataclasses
 import json
 import math
 import subprocess
@@ -241,21 +242,23 @@ def test_tables_match_their_gmr_within_the_stated_tolerance(giver, receiver):
     tables = [giver.arm.attractor_table, receiver.arm.attractor_table]
     tables += [ds.angular.attractor_table for ds in (giver, receiver)]
     tables += [ds.grip.attractor_table for ds in (giver, receiver)]
+    assert sum(t.approach is not None for t in tables) == 5  # every z table is piecewise
     for table in tables:
         assert table.max_error <= TABLE_TOL
-        cond = table.conditional
         s = rng.uniform(table.lo, table.hi, 300)
-        exact = cond.predict_batch(s[:, None]) - table.offset
+        exact = np.array([_branch(table, x)[1].predict_batch(np.array([[x]]))[0] for x in s])
+        exact += np.array([_branch(table, x)[2] for x in s]) - table.offset
         got = np.array([table(x)[0] for x in s])
         assert np.max(np.abs(got - exact)) <= TABLE_TOL
         np.testing.assert_allclose(table.batch(s), got, rtol=0, atol=1e-14)
         for i in (0, len(table.grid) // 3, len(table.grid) - 1):  # the nodes are the GMR
-            node = gmr_direct(table.model, table.grid[i : i + 1], [0], list(cond.output_dims))
-            np.testing.assert_allclose(table.values[i], node - table.offset, atol=1e-10)
+            gmm, cond, shift = _branch(table, table.grid[i])
+            node = gmr_direct(gmm, table.grid[i : i + 1], [0], list(cond.output_dims))
+            np.testing.assert_allclose(table.values[i], node + shift - table.offset, atol=1e-10)
         # the slope of a cell is the GMR's derivative at its middle, to the cell's accuracy
         mid = 0.5 * (table.grid[:-1] + table.grid[1:])
         for i in rng.integers(0, len(mid), 20):
-            jac = cond.jacobian(mid[i : i + 1])[:, 0]
+            jac = _branch(table, mid[i])[1].jacobian(mid[i : i + 1])[:, 0]
             h = table.grid[1] - table.grid[0]
             assert np.all(np.abs(table.slopes[i] - jac) <= 1e-3 * np.abs(jac) + 10 * TABLE_TOL / h)
         # held outside the domain, slope 0 there
@@ -263,6 +266,48 @@ def test_tables_match_their_gmr_within_the_stated_tolerance(giver, receiver):
         hi, d_hi = table(table.hi + 5.0)
         assert lo == tuple(table.values[0]) and hi == tuple(table.values[-1])
         assert set(d_lo) == {0.0} and set(d_hi) == {0.0}
+
+
+def _branch(table: TabulatedConditional, s: float):
+    """The mixture, conditional and added constant that answer at ``s``."""
+    if table.approach is not None and s >= 0.0:
+        return table.approach, table.approach_conditional, table.join_shift
+    return table.model, table.conditional, np.zeros(table.d_out)
+
+
+def test_a_piecewise_table_joins_its_branches_at_zero_on_a_node(receiver):
+    for table in (receiver.arm.attractor_table, receiver.grip.attractor_table):
+        assert table.approach is not None and 0.0 in table.grid
+        below = table.conditional.predict_batch(np.zeros((1, 1)))[0]
+        above = table.approach_conditional.predict_batch(np.zeros((1, 1)))[0]
+        np.testing.assert_allclose(table.join_shift, below - above, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(table(0.0)[0], below, rtol=0, atol=1e-12)
+        for eps in (1e-9, -1e-9):  # continuous across the join
+            np.testing.assert_allclose(table(eps)[0], below, rtol=0, atol=1e-6)
+        # the top moves up by less than one cell of the first grid (1024 cells)
+        assert 0.0 <= table.hi - receiver.model.z_max_m < (table.hi - table.lo) / 1000
+    with pytest.raises(ConfigError, match="lo < 0 < hi"):
+        TabulatedConditional(
+            receiver.model.receiver.attractor, [1, 2, 3], 0.1, 0.5,
+            approach=receiver.model.receiver.attractor_approach,
+        )  # fmt: skip
+
+
+def test_fitted_apart_the_passing_branch_keeps_what_its_samples_say():
+    # Steep at the end of the approach (a receiver's hand still closing in as z -> 0),
+    # still while passing: the passing branch of the table must stay still.
+    rng = np.random.default_rng(4)
+    z_app = np.concatenate([rng.uniform(0.0, 0.05, 400), rng.uniform(0.05, 0.5, 200)])
+    z_pass = rng.uniform(-1.0, 0.0, 300)
+    y_app = -0.06 * (1.0 - np.exp(-z_app / 0.015)) + rng.normal(0, 1e-3, z_app.size)
+    y_pass = rng.normal(0, 1e-3, z_pass.size)
+    from handoverkit.motion.gmr import fit_gmm
+
+    passing = fit_gmm(np.column_stack([z_pass, y_pass]), max_components=4, seed=0)
+    approach = fit_gmm(np.column_stack([z_app, y_app]), max_components=4, seed=0)
+    table = TabulatedConditional(passing, [1], -1.0, 0.5, approach=approach)
+    assert np.max(np.abs(table.batch(np.linspace(-1.0, 0.0, 200)))) < 3e-3
+    assert table(0.3)[0][0] < -0.05  # and the approach branch keeps its own shape
 
 
 @pytest.mark.parametrize("compiled", COMPILED)
@@ -519,8 +564,6 @@ def test_fit_rejects_what_it_cannot_learn_from(demos):
         fit_fluid_model(demos[:2], max_components=0)
     with pytest.raises(InputError, match="ProcessedDemo"):
         fit_fluid_model([demos[0], "demo.mcap"])
-    import dataclasses
-
     no_pass = [dataclasses.replace(d, alpha_g=np.ones(d.n)) for d in demos[:2]]
     with pytest.raises(InputError, match="passing phase"):
         fit_fluid_model(no_pass)
@@ -545,6 +588,14 @@ def test_model_file_round_trip_gives_identical_predictions(model, tmp_path):
     data = json.loads(path.read_text())
     assert data["format"] == "handoverkit/fluid-model" and data["version"] == 1
     assert isinstance(data["giver"]["arm"]["means"], list)  # plain arrays, no pickle
+    assert "attractor_approach" in data["receiver"] and "attractor_approach" not in data["giver"]
+    # a file from before the branches were fitted apart (one GMM per z table) still loads
+    for role in ("giver", "receiver"):
+        for name in ("attractor_approach", "orientation_approach", "grip_attractor_approach"):
+            data[role].pop(name, None)
+    old = FluidModel.from_dict(data)
+    assert old.receiver.attractor_approach is None
+    assert old.receiver_ds().arm.attractor_table.approach is None
 
 
 def _same(t1, t2) -> bool:
@@ -601,6 +652,13 @@ def test_model_validation(model):
         )  # fmt: skip
     with pytest.raises(ConfigError, match="info"):
         FluidModel(model.giver, model.receiver, 0.4, info={"x": object()})
+    with pytest.raises(ConfigError, match="attractor_approach: expected a 4-D"):
+        dataclasses.replace(model.receiver, attractor_approach=model.receiver.arm)
+    with pytest.raises(ConfigError, match=r"giver\.attractor_approach"):
+        FluidModel(
+            dataclasses.replace(model.giver, attractor_approach=model.receiver.attractor),
+            model.receiver, 0.4,
+        )  # fmt: skip
     with pytest.raises(ConfigError):
         TabulatedConditional(model.giver.attractor, [1, 2, 3], 1.0, 0.0)
 

@@ -4,7 +4,7 @@
 (:class:`~handoverkit.learning.demos.ProcessedDemo`) into the
 :class:`~handoverkit.motion.cds.FluidModel` that the controller evaluates
 (:mod:`handoverkit.motion.cds` explains the systems, the continuous ``z``,
-the coupling feed-forward and the stability correction). Twelve
+the coupling feed-forward and the stability correction). Seventeen
 full-covariance GMMs are fitted with scikit-learn
 (:func:`~handoverkit.motion.gmr.fit_gmm`), the number of components of each
 chosen by BIC over ``K = 1 .. max_components`` (default 6), in this order
@@ -20,6 +20,17 @@ GMM                 dims                                             samples
 ``grip_attractor``  ``(z, u)``                                       all
 ``grip``            ``(u - g_h(z), u_dot - g_h'(z) z_dot)``          all
 ==================  ===============================================  ===================
+
+Every GMM over ``z`` (the receiver's ``attractor``, both roles'
+``orientation`` and ``grip_attractor``) is two: one fitted on the samples
+with ``z < 0`` (the passing branch, under the name above) and one on those
+with ``z >= 0`` (``<name>_approach``), joined at ``z = 0``
+(:class:`~handoverkit.motion.cds.RoleModel`). Fitted as one, a component of
+the approach's steep end (the receiver's hand still 2-3 cm short while the
+giver's distance is already below 1 cm) stretched its line into the passing
+branch, where every demonstrated receiver holds still: the learned receiver
+then moved its attractor 5 cm down as the first 2 % of the load came to it,
+pushing the object down and so its own share back to nothing.
 
 with ``s = alpha_g`` (giver) or ``z`` (receiver), ``e = rotvec(q_rel
 conj(q_att(z)))``, ``w`` the demonstrated world angular velocity rotated into
@@ -42,7 +53,16 @@ has moved 5 % of its first distance to the handover position: the DS has no
 notion of "go", and samples at rest at the start would teach it a spurious
 equilibrium there) to the release (``alpha_g`` first at or below
 ``1 - alpha_full`` after the passing began; the whole demonstration when it
-never passes); the retreat after the release is not modelled. The used part
+never passes); the retreat after the release is not modelled. The passing
+phase is the transfer that ends the demonstration, the last time ``alpha_g``
+falls below ``alpha_full``. An earlier fall that came back to ``alpha_full``
+is a false start: the simulated receivers' hands rise from the hip and can
+bump the object from below, lifting part or all of its weight, 10-30 cm from
+where the handover then happens. Such a demonstration is used from the
+sample at which ``alpha_g`` came back to ``alpha_full`` after its last false
+start. Learned as passing, the false starts taught the receiver's attractor
+that the passing begins 5 cm below its handover position (6 of the 17
+packaged demonstrations have one). The used part
 is subsampled evenly in time, ``n_approach`` samples before the passing phase
 and ``n_passing`` in it (default 60 and 40), so the short passing phase is
 not drowned by the reach and the fit's cost does not grow with the recording
@@ -125,7 +145,7 @@ handover position away from where it was (robust to velocity noise at rest)."""
 RATE_WINDOW_S = 0.05
 """Savitzky-Golay window of the grip-force and load-share derivatives, s."""
 
-_N_GMMS = 12
+_N_GMMS = 17
 
 
 # --------------------------------------------------------------------------- samples
@@ -142,13 +162,19 @@ class _Window:
 
 def _window(demo: ProcessedDemo, alpha_full: float) -> _Window:
     a = demo.alpha_g
-    below = np.flatnonzero(a < alpha_full)
-    passing = int(below[0]) if below.size else demo.n
+    below = a < alpha_full
+    # The transfer that ends the demonstration: the last entry into alpha_g < alpha_full.
+    # An earlier one that returned to alpha_full is a false start (module docstring).
+    entries = np.flatnonzero(below & ~np.concatenate(([False], below[:-1])))
+    passing = int(entries[-1]) if entries.size else demo.n
     released = np.flatnonzero(a[passing:] <= 1.0 - alpha_full)
     stop = passing + int(released[0]) + 1 if released.size else demo.n
     travel = np.linalg.norm(demo.p_giver[:stop] - demo.p_giver[0], axis=1)
     moved = np.flatnonzero(travel > ONSET_FRACTION * float(np.linalg.norm(demo.p_giver[0])))
     start = int(moved[0]) if moved.size else 0
+    if entries.size > 1:  # from the return to alpha_full that ended the last false start
+        back = entries[-2] + int(np.flatnonzero(~below[entries[-2] : passing])[0])
+        start = max(start, back)
     start = min(start, max(passing - 1, 0), demo.n - 2)  # at least two used samples
     return _Window(start=start, passing=max(passing, start), stop=min(max(stop, start + 2), demo.n))
 
@@ -272,7 +298,7 @@ def fit_fluid_model(
     floor_fraction: float = FLOOR_FRACTION,
     gain_factor: float = GAIN_FACTOR,
 ) -> FluidModel:
-    """Fit the twelve GMMs of seed 000 eq. 8-10 (and the angular systems) to demonstrations.
+    """Fit the seventeen GMMs of seed 000 eq. 8-10 (and the angular systems) to demonstrations.
 
     Args:
         demos: processed demonstrations (at least two; at least one with a
@@ -280,7 +306,7 @@ def fit_fluid_model(
         seed: seed of every GMM's k-means initialisation (equal seeds and
             demonstrations give identical models).
         max_components: the largest ``K`` BIC chooses from, per GMM, >= 1.
-        progress: show a progress bar (stderr) over the twelve fits.
+        progress: show a progress bar (stderr) over the seventeen fits.
         n_approach, n_passing: samples per demonstration before and in the
             passing phase (module docstring), >= 1.
         alpha_full, alpha_zero: the load shares of :func:`~handoverkit.motion.cds.z_of`.
@@ -354,20 +380,42 @@ def fit_fluid_model(
                 sel = np.ones(len(smp.z), dtype=bool)
                 s, s_dot, lo, hi, anchor = smp.z, smp.z_dot, -1.0, z_max, False
             gmms: dict[str, GaussianMixtureModel] = {}
-            gmms["attractor"] = fit(f"{role}.attractor", np.column_stack([s[sel], smp.p[sel]]))
-            g = TabulatedConditional(gmms["attractor"], [1, 2, 3], lo, hi, anchor_hi=anchor)
+
+            def fit_z(
+                name: str,
+                y: np.ndarray,
+                smp: _Samples = smp,
+                role: str = role,
+                gmms: dict[str, GaussianMixtureModel] = gmms,
+            ) -> None:
+                # Each branch of z apart (RoleModel): passing below 0, approach at and above.
+                for key, side in ((name, smp.z < 0.0), (f"{name}_approach", smp.z >= 0.0)):
+                    gmms[key] = fit(f"{role}.{key}", np.column_stack([smp.z[side], y[side]]))
+
+            if role == "giver":
+                gmms["attractor"] = fit(f"{role}.attractor", np.column_stack([s[sel], smp.p[sel]]))
+                g = TabulatedConditional(gmms["attractor"], [1, 2, 3], lo, hi, anchor_hi=anchor)
+            else:
+                fit_z("attractor", smp.p)
+                g = TabulatedConditional(
+                    gmms["attractor"], [1, 2, 3], lo, hi, approach=gmms["attractor_approach"]
+                )
             x_arm = smp.p - g.batch(s)
             v_err = smp.v - g.slope_batch(s) * s_dot[:, None]  # the error dynamics
             gmms["arm"] = fit(f"{role}.arm", np.column_stack([x_arm, v_err]))
             r = axis_angle_from_quat(smp.q)
-            gmms["orientation"] = fit(f"{role}.orientation", np.column_stack([smp.z, r]))
-            g_o = TabulatedConditional(gmms["orientation"], [1, 2, 3], -1.0, z_max)
+            fit_z("orientation", r)
+            g_o = TabulatedConditional(
+                gmms["orientation"], [1, 2, 3], -1.0, z_max, approach=gmms["orientation_approach"]
+            )
             rv_att = g_o.batch(smp.z)
             e = _rotation_error(smp.q, rv_att)
             w_att = left_jacobian_times(rv_att, g_o.slope_batch(smp.z) * smp.z_dot[:, None])
             gmms["angular"] = fit(f"{role}.angular", np.column_stack([e, smp.w_ho - w_att]))
-            gmms["grip_attractor"] = fit(f"{role}.grip_attractor", np.column_stack([smp.z, smp.u]))
-            g_h = TabulatedConditional(gmms["grip_attractor"], [1], -1.0, z_max)
+            fit_z("grip_attractor", smp.u[:, None])
+            g_h = TabulatedConditional(
+                gmms["grip_attractor"], [1], -1.0, z_max, approach=gmms["grip_attractor_approach"]
+            )
             raw = g_h.batch(smp.z)[:, 0]
             target = np.clip(raw, 0.0, bounds["grip_max_N"])
             held = (raw <= 0.0) | (raw >= bounds["grip_max_N"])
@@ -381,7 +429,13 @@ def fit_fluid_model(
                 angular=gmms["angular"],
                 grip_attractor=gmms["grip_attractor"],
                 grip=gmms["grip"],
-                **bounds,
+                v_max_mps=bounds["v_max_mps"],
+                w_max_radps=bounds["w_max_radps"],
+                grip_rate_max_Nps=bounds["grip_rate_max_Nps"],
+                grip_max_N=bounds["grip_max_N"],
+                attractor_approach=gmms.get("attractor_approach"),
+                orientation_approach=gmms["orientation_approach"],
+                grip_attractor_approach=gmms["grip_attractor_approach"],
             )
     finally:
         if bar is not None:

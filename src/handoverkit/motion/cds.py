@@ -232,6 +232,11 @@ _ROLE_DIMS = {  # GMM name: (dims, what the dims are)
     "grip": (2, "(u~, u_dot - g_h'(z) z_dot): u~ = u - g_h(z), N; N/s"),
 }
 _ROLE_LIMITS = ("v_max_mps", "w_max_radps", "grip_rate_max_Nps", "grip_max_N")
+_ROLE_APPROACH = {  # optional approach-branch GMM: the z GMM it pairs with
+    "attractor_approach": "attractor",
+    "orientation_approach": "orientation",
+    "grip_attractor_approach": "grip_attractor",
+}
 
 
 # --------------------------------------------------------------------------- the auxiliary variable
@@ -844,13 +849,20 @@ class TabulatedConditional:
     then ``E[y | s] - E[y | hi]``. :meth:`__call__` also returns the slope of
     the cell, the table's ``dE[y | s]/ds``.
 
+    With ``approach``, the table is piecewise (a ``z`` table of a model whose
+    branches are fitted apart, :class:`RoleModel`): ``model``'s ``E[y | s]``
+    below ``s = 0`` and ``approach``'s at and above it, shifted by the
+    constant that makes the two meet at 0 (:attr:`join_shift`); the grid then
+    has a node at ``s = 0`` and its top may lie up to one cell above ``hi``.
+
     Args:
         model: the mixture; dim 0 is the input ``s``.
         output_dims: the output dims (1 or 3 of them).
-        lo, hi: the tabulated domain, ``lo < hi``.
+        lo, hi: the tabulated domain, ``lo < hi`` (``lo < 0 < hi`` with ``approach``).
         tol: the accepted midpoint error, in the output's unit.
         anchor_hi: subtract the value at ``hi``.
         initial_nodes: nodes of the first grid, >= 2.
+        approach: the mixture that answers at ``s >= 0``, or ``None``.
 
     Raises:
         ConfigError: bad domain, dims or tolerance, or an error above 100
@@ -868,9 +880,14 @@ class TabulatedConditional:
         tol: float = TABLE_TOL,
         anchor_hi: bool = False,
         initial_nodes: int = 1025,
+        approach: GaussianMixtureModel | None = None,
     ) -> None:
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
             raise ConfigError(f"TabulatedConditional: expected finite lo < hi, got {lo!r}, {hi!r}")
+        if approach is not None and not lo < 0.0 < hi:
+            raise ConfigError(
+                f"TabulatedConditional: a piecewise table needs lo < 0 < hi, got {lo!r}, {hi!r}"
+            )
         if not (math.isfinite(tol) and tol > 0.0):
             raise ConfigError(f"TabulatedConditional.tol: expected > 0, got {tol!r}")
         if len(output_dims) not in (1, 3):
@@ -878,17 +895,31 @@ class TabulatedConditional:
                 f"TabulatedConditional: expected 1 or 3 output dims, got {list(output_dims)}"
             )
         self.model = model
-        """The mixture (dim 0 the input)."""
+        """The mixture (dim 0 the input; below ``s = 0`` only when piecewise)."""
         self.conditional = model.conditional([0], output_dims)
-        """The GMR ``E[y | s]`` the table approximates."""
+        """The GMR ``E[y | s]`` the table approximates (below ``s = 0`` when piecewise)."""
+        self.approach = approach
+        """The mixture at ``s >= 0`` of a piecewise table, or ``None``."""
+        self.approach_conditional = (
+            None if approach is None else approach.conditional([0], output_dims)
+        )
+        """Its GMR, or ``None``."""
+        self.join_shift = np.zeros(len(output_dims))
+        """What was added to ``approach``'s GMR so that the branches meet at ``s = 0``."""
         n = max(int(initial_nodes), 2)
+        if approach is not None:  # a node on s = 0: below it m cells, above it enough for hi
+            m = max(math.floor(-lo * (n - 1) / (hi - lo)), 1)  # so no more than n nodes
+            hi = lo + math.ceil((hi - lo) * m / -lo) * (-lo / m)
+            n = round((hi - lo) * m / -lo) + 1
         while True:
             grid = np.linspace(lo, hi, n)
-            values = self.conditional.predict_batch(grid[:, None])
+            if approach is not None:
+                grid[np.argmin(np.abs(grid))] = 0.0
+            values = self._exact(grid)
             offset = values[-1].copy() if anchor_hi else np.zeros(values.shape[1])
             values = values - offset  # the last node is x - x = 0.0 exactly when anchored
             mid = 0.5 * (grid[:-1] + grid[1:])
-            exact = self.conditional.predict_batch(mid[:, None]) - offset
+            exact = self._exact(mid) - offset
             err = float(np.max(np.abs(exact - 0.5 * (values[:-1] + values[1:]))))
             if err <= tol:
                 break
@@ -923,6 +954,19 @@ class TabulatedConditional:
         self._rows: list[tuple[float, ...]] = [tuple(r) for r in values.tolist()]
         self._cells: list[tuple[float, ...]] = [tuple(r) for r in self.slopes.tolist()]
         self._zero = (0.0,) * self.d_out
+
+    def _exact(self, s: np.ndarray) -> np.ndarray:
+        """The (piecewise, joined) GMR at inputs ``(n,)``, ``(n, d)``."""
+        values = self.conditional.predict_batch(s[:, None])
+        if self.approach_conditional is None:
+            return values
+        zero = np.zeros((1, 1))
+        self.join_shift = (
+            self.conditional.predict_batch(zero) - self.approach_conditional.predict_batch(zero)
+        )[0]
+        above = s >= 0.0
+        values[above] = self.approach_conditional.predict_batch(s[above, None]) + self.join_shift
+        return values
 
     def __call__(self, s: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """``(E[y | s], dE[y | s]/ds)`` interpolated (held at the ends, slope 0 there), as floats.
@@ -994,6 +1038,17 @@ class RoleModel:
         w_max_radps: bound of ``|omega|``, rad/s.
         grip_rate_max_Nps: bound of ``|u_dot|``, N/s.
         grip_max_N: the grip target is clipped to ``[0, grip_max_N]``, N.
+        attractor_approach, orientation_approach, grip_attractor_approach:
+            ``None``, or the approach branch of the ``z`` GMM of the same name
+            (same dims): that GMM then holds the passing branch (``z < 0``)
+            alone and this one the approach (``z >= 0``), and the table over
+            ``z`` joins them at ``z = 0``
+            (:class:`TabulatedConditional`'s ``approach``). Fitted apart,
+            a component of the steep end of the approach (the receiver's hand
+            still closing in while ``z`` is already near 0) cannot stretch
+            its line into the passing branch (``handoverkit learn fluid``
+            fits them so). The giver's ``attractor`` is over ``alpha_g`` and
+            has none.
 
     Raises:
         ConfigError: a GMM of the wrong type or dims, a bound not finite and > 0.
@@ -1009,10 +1064,16 @@ class RoleModel:
     w_max_radps: float  # rad/s
     grip_rate_max_Nps: float  # N/s
     grip_max_N: float  # N
+    attractor_approach: GaussianMixtureModel | None = None
+    orientation_approach: GaussianMixtureModel | None = None
+    grip_attractor_approach: GaussianMixtureModel | None = None
 
     def __post_init__(self) -> None:
-        for name, (dims, what) in _ROLE_DIMS.items():
+        dims_of = {**_ROLE_DIMS, **{k: _ROLE_DIMS[v] for k, v in _ROLE_APPROACH.items()}}
+        for name, (dims, what) in dims_of.items():
             gmm = getattr(self, name)
+            if gmm is None and name in _ROLE_APPROACH:
+                continue
             if not isinstance(gmm, GaussianMixtureModel):
                 raise ConfigError(
                     f"RoleModel.{name}: expected a GaussianMixtureModel, got {type(gmm).__name__}"
@@ -1030,14 +1091,25 @@ class RoleModel:
         """Plain lists and floats (JSON-friendly; no pickle)."""
         out: dict[str, Any] = {name: getattr(self, name).to_dict() for name in _ROLE_DIMS}
         out.update({name: getattr(self, name) for name in _ROLE_LIMITS})
+        for name in _ROLE_APPROACH:  # only where fitted: older files stay readable as written
+            gmm = getattr(self, name)
+            if gmm is not None:
+                out[name] = gmm.to_dict()
         return out
+
+    def z_table(self, name: str, output_dims: Sequence[int], z_max: float) -> TabulatedConditional:
+        """The table over ``z`` in ``[-1, z_max]`` of the GMM ``name`` (piecewise if fitted so)."""
+        return TabulatedConditional(
+            getattr(self, name), output_dims, -1.0, z_max,
+            approach=getattr(self, f"{name}_approach"),
+        )  # fmt: skip
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "RoleModel") -> RoleModel:
         """Inverse of :meth:`to_dict`; ConfigError naming the key on bad content."""
-        _check_keys(where, data, (*_ROLE_DIMS, *_ROLE_LIMITS))
+        _check_keys(where, data, (*_ROLE_DIMS, *_ROLE_LIMITS), tuple(_ROLE_APPROACH))
         kwargs: dict[str, Any] = {}
-        for name in _ROLE_DIMS:
+        for name in (*_ROLE_DIMS, *(k for k in _ROLE_APPROACH if k in data)):
             try:
                 kwargs[name] = GaussianMixtureModel.from_dict(data[name])
             except ConfigError as exc:
@@ -1054,10 +1126,10 @@ class FluidModel:
     ``"format": "handoverkit/fluid-model"``, ``"version": 1``, ``"giver"`` and
     ``"receiver"`` (each six GMMs as ``{"weights": [K], "means": [K][D],
     "covariances": [K][D][D]}`` under the names of :class:`RoleModel`, plus its
-    four bounds), the constants below by name and ``"info"``. Nothing is
-    pickled; floats are written with ``repr`` precision, so a round trip
-    predicts identically. Build the evaluation objects with :meth:`giver_ds`
-    and :meth:`receiver_ds`.
+    four bounds and, where fitted, its approach-branch GMMs), the constants
+    below by name and ``"info"``. Nothing is pickled; floats are written with
+    ``repr`` precision, so a round trip predicts identically. Build the
+    evaluation objects with :meth:`giver_ds` and :meth:`receiver_ds`.
 
     Attributes:
         giver: the giver's systems (its attractor over ``alpha_g``).
@@ -1096,6 +1168,11 @@ class FluidModel:
                 raise ConfigError(
                     f"FluidModel.{name}: expected a RoleModel, got {type(getattr(self, name))}"
                 )
+        if self.giver.attractor_approach is not None:
+            raise ConfigError(
+                "FluidModel.giver.attractor_approach: expected None (the giver's attractor is "
+                "over alpha_g, not z)"
+            )
         for name in (
             "z_max_m",
             "rho_arm_per_s",
@@ -1236,14 +1313,17 @@ def _positive(owner: str, name: str, value: object) -> None:
         raise ConfigError(f"{owner}.{name}: expected a finite number > 0, got {value!r}")
 
 
-def _check_keys(owner: str, data: object, required: Sequence[str]) -> None:
+def _check_keys(
+    owner: str, data: object, required: Sequence[str], optional: Sequence[str] = ()
+) -> None:
     if not isinstance(data, Mapping):
         raise ConfigError(f"{owner}: expected a mapping, got {type(data).__name__}")
     missing = [k for k in required if k not in data]
-    unknown = sorted(set(data) - set(required))
+    unknown = sorted(set(data) - set(required) - set(optional))
     if missing or unknown:
+        also = f" (optional {list(optional)})" if optional else ""
         raise ConfigError(
-            f"{owner}: expected keys {list(required)}; missing {missing}, unknown {unknown}"
+            f"{owner}: expected keys {list(required)}{also}; missing {missing}, unknown {unknown}"
         )
 
 
@@ -1319,8 +1399,10 @@ class ArmDS:
         *,
         anchor_hi: bool,
     ) -> None:
-        self.attractor_table = TabulatedConditional(
-            role.attractor, [1, 2, 3], lo, hi, anchor_hi=anchor_hi
+        self.attractor_table = (
+            TabulatedConditional(role.attractor, [1, 2, 3], lo, hi, anchor_hi=anchor_hi)
+            if role.attractor_approach is None
+            else role.z_table("attractor", [1, 2, 3], hi)
         )
         """``g(s)`` tabulated (:class:`TabulatedConditional`)."""
         self.f = role.arm.conditional([0, 1, 2], [3, 4, 5])
@@ -1380,7 +1462,7 @@ class AngularDS:
     def __init__(
         self, role: RoleModel, z_max: float, rho: float, floor_fraction: float, gain_factor: float
     ) -> None:
-        self.attractor_table = TabulatedConditional(role.orientation, [1, 2, 3], -1.0, z_max)
+        self.attractor_table = role.z_table("orientation", [1, 2, 3], z_max)
         """``g_o(z)``, the attractor's rotation vector, tabulated."""
         self.f = role.angular.conditional([0, 1, 2], [3, 4, 5])
         """The raw GMR ``E[omega - omega_att | e]``."""
@@ -1432,7 +1514,7 @@ class GripDS:
     def __init__(
         self, role: RoleModel, z_max: float, rho: float, floor_fraction: float, gain_factor: float
     ) -> None:
-        self.attractor_table = TabulatedConditional(role.grip_attractor, [1], -1.0, z_max)
+        self.attractor_table = role.z_table("grip_attractor", [1], z_max)
         """``E[u | z]`` tabulated (before the clip to ``[0, grip_max_N]``)."""
         self.f = role.grip.conditional([0], [1])
         """The raw GMR ``E[u_dot - g_h'(z) z_dot | u~]``."""

@@ -76,6 +76,12 @@ def test_held_box_wrench_balances_its_weight(cone):
     # Each pad presses with the squeeze force; friction carries half the weight each.
     assert np.allclose(st.pad_normal_N["hand"], 20.0, rtol=0.02)
     assert np.allclose(st.pad_tangential_N["hand"], 9.81 / 2, rtol=0.02)
+    # In the world the pads' squeezes cancel and together they hold the box up: only the
+    # pads touch it, so their forces sum to the hand's force on it.
+    f = st.pad_force_world_N["hand"]
+    assert f.shape == (2, 3)
+    np.testing.assert_allclose(f.sum(axis=0), w[:3], atol=1e-9)
+    assert np.allclose(f[:, 2], 9.81 / 2, rtol=0.02)
 
 
 def test_matches_mj_contact_force_and_flags_the_floor():
@@ -106,7 +112,8 @@ def _assert_same(got: ContactState, ref: ContactState) -> None:
     assert type(got.object_on_environment) is bool and type(got.parties_collide) is bool
     assert got.object_on_environment == ref.object_on_environment
     assert got.parties_collide == ref.parties_collide
-    for name in ("wrench_on_object", "pad_normal_N", "pad_tangential_N", "pad_wrench"):
+    names = ("wrench_on_object", "pad_normal_N", "pad_tangential_N", "pad_wrench")
+    for name in (*names, "pad_force_world_N"):
         a, b = getattr(got, name), getattr(ref, name)
         assert list(a) == list(b), name
         for party in a:

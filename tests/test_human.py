@@ -429,7 +429,7 @@ def _obs(
     t: float,
     p: np.ndarray,
     *,
-    tangential: float = 0.0,
+    load: float = 0.0,
     normal: float = 0.0,
     width: float = 0.11,
     partner: np.ndarray | None = None,
@@ -445,7 +445,8 @@ def _obs(
         twist_world_ee=np.zeros(6) if v is None else np.r_[v, 0.0, 0.0, 0.0],
         gripper_width_m=width,
         finger_normal_N=np.array([normal, normal]),
-        finger_tangential_N=np.array([0.5 * tangential, 0.5 * tangential]),
+        finger_tangential_N=np.array([0.5 * abs(load), 0.5 * abs(load)]),
+        touch_force_world_N=np.array([0.0, 0.0, load]),
         partner=None if partner is None else TrackedPose(t - 0.1, np.asarray(partner, float), q),
         object=None if obj is None else TrackedPose(t - 0.1, np.asarray(obj, float), q),
         cues=cues,
@@ -528,7 +529,7 @@ def test_receiver_goes_wait_reach_grasp_transfer_retract() -> None:
     for i in range(600):
         t += dt
         load = min(W, W * i / 300)
-        c = h.step(_obs(t, goal, obj=p_obj, normal=5.0, width=0.07, tangential=load))
+        c = h.step(_obs(t, goal, obj=p_obj, normal=5.0, width=0.07, load=load))
         grips.append(c.grip_force_N)
         loads.append(load)
         if c.phase != "transfer":
@@ -547,7 +548,7 @@ def test_receiver_goes_wait_reach_grasp_transfer_retract() -> None:
     # It retracts toward its start, holding the object.
     for _ in range(2000):
         t += dt
-        c = h.step(_obs(t, c.p_world_target, obj=p_obj, normal=12.0, width=0.07, tangential=W))
+        c = h.step(_obs(t, c.p_world_target, obj=p_obj, normal=12.0, width=0.07, load=W))
     assert c.phase == "done" and c.grip_force_N > 0.0
     np.testing.assert_allclose(c.p_world_target[:2], start[:2], atol=1e-9)
 
@@ -570,13 +571,13 @@ def _giver_at_handover(pr: HumanParams, obj) -> tuple[SimulatedHuman, float, np.
     h = SimulatedHuman(pr, Role.GIVER, obj=obj)
     W = obj.weight_N
     start = np.array(pr.p_world_start)
-    h.reset(_obs(0.0, start, tangential=W, normal=12.0, width=obj.grip_width_m))
-    c = h.step(_obs(0.001, start, tangential=W, normal=12.0, cues=("go",)))
+    h.reset(_obs(0.0, start, load=W, normal=12.0, width=obj.grip_width_m))
+    c = h.step(_obs(0.001, start, load=W, normal=12.0, cues=("go",)))
     assert c.phase == "wait" and c.grip_force_N > 0.0  # holds it from the start
     t, p = 0.001, start
     while True:
         t += 0.001
-        c = h.step(_obs(t, p, tangential=W, normal=12.0))
+        c = h.step(_obs(t, p, load=W, normal=12.0))
         p = c.p_world_target
         if c.phase == "present":
             return h, t, p
@@ -591,7 +592,7 @@ def test_giver_grip_decreases_with_felt_load_and_releases_after_safety_grip() ->
     W = obj.weight_N
     partner = p + obj.grasp_offset(False) - obj.grasp_offset(True)  # robot at the other point
     # Without a partner near, a drop in load does not start a transfer.
-    c = h.step(_obs(t + 0.001, p, tangential=0.5 * W, partner=partner + np.array([0.0, 0.3, 0.0])))
+    c = h.step(_obs(t + 0.001, p, load=0.5 * W, partner=partner + np.array([0.0, 0.3, 0.0])))
     assert c.phase == "present"
     t += 0.001
     grips, loads = [], []
@@ -599,7 +600,7 @@ def test_giver_grip_decreases_with_felt_load_and_releases_after_safety_grip() ->
     for i in range(800):
         t += 0.001
         load = max(W * (1.0 - i / 300), 0.0)
-        c = h.step(_obs(t, p, tangential=load, normal=5.0, partner=partner, width=obj.grip_width_m))
+        c = h.step(_obs(t, p, load=load, normal=5.0, partner=partner, width=obj.grip_width_m))
         if c.phase == "transfer":
             grips.append(c.grip_force_N)
             loads.append(load)
@@ -629,15 +630,15 @@ def test_giver_holds_on_when_the_receiver_aborts() -> None:
     partner = p + obj.grasp_offset(False) - obj.grasp_offset(True)
     for _ in range(50):  # the partner takes half the load...
         t += 0.001
-        c = h.step(_obs(t, p, tangential=0.5 * W, normal=5.0, partner=partner))
+        c = h.step(_obs(t, p, load=0.5 * W, normal=5.0, partner=partner))
     assert c.phase == "transfer"
     for _ in range(1000):  # ...then lets go again (seed 004's abort), hand still there
         t += 0.001
-        c = h.step(_obs(t, p, tangential=W, normal=5.0, partner=partner))
+        c = h.step(_obs(t, p, load=W, normal=5.0, partner=partner))
         assert c.grip_force_N > 0.0
     assert c.phase == "present"
     # Taking load again restarts the transfer.
-    c = h.step(_obs(t + 0.001, p, tangential=0.5 * W, normal=5.0, partner=partner))
+    c = h.step(_obs(t + 0.001, p, load=0.5 * W, normal=5.0, partner=partner))
     assert c.phase == "transfer"
 
 
@@ -652,14 +653,45 @@ def test_giver_lets_go_when_pulled() -> None:
     phases = []
     for _ in range(400):
         t += 0.001
-        c = h.step(
-            _obs(
-                t, dragged, tangential=W + 8.0, normal=15.0, partner=partner, width=obj.grip_width_m
-            )
-        )
+        c = h.step(_obs(t, dragged, load=W, normal=15.0, partner=partner, width=obj.grip_width_m))
         phases.append(c.phase)
     assert "release" in phases
     assert phases.index("release") - phases.index("transfer") == pytest.approx(150, abs=3)
+
+
+def test_the_load_felt_is_the_upward_part_of_the_fingertip_force() -> None:
+    # A drag or a squeeze shears the pads as hard as a weight does; only support is load.
+    h = SimulatedHuman(HumanParams(load_filter_s=0.0), Role.RECEIVER, obj=get_object("bottle"))
+    p = np.array([0.6, 0.0, 1.0])
+    h.reset(_obs(0.0, p))
+    for force, want in (((6.0, -4.0, 0.0), 0.0), ((6.0, 0.0, 2.5), 2.5), ((0.0, 0.0, -1.0), -1.0)):
+        obs = _obs(0.01, p, normal=10.0)
+        obs.finger_tangential_N = np.array([8.0, 8.0])  # what the pads shear, any direction
+        obs.touch_force_world_N = np.array(force)
+        h.step(obs)
+        assert h.felt_load_N == pytest.approx(want)
+        assert h.felt_shear_N == pytest.approx(16.0)  # the grip's input: shear, any direction
+    obs = _obs(0.02, p)
+    obs.touch_force_world_N = None  # no sample yet: the last one holds
+    h.step(obs)
+    assert h.felt_load_N == pytest.approx(-1.0)
+
+
+def test_the_grip_follows_the_shear_a_yank_puts_on_the_fingertips() -> None:
+    # Holding the weight, then yanking it away: the same support, three times the shear.
+    obj = get_object("bottle")
+    pr = HumanParams(load_filter_s=0.0)
+    grips = []
+    for shear in (obj.weight_N, 3.0 * obj.weight_N):
+        h, t, goal = _receiver_in_transfer(pr, obj)
+        p_obj = np.array([0.6, 0.0, 1.0])
+        for _ in range(50):
+            t += 0.001
+            obs = _obs(t, goal, obj=p_obj, normal=12.0, width=0.07, load=obj.weight_N)
+            obs.finger_tangential_N = np.array([0.5 * shear, 0.5 * shear])
+            c = h.step(obs)
+        grips.append(c.grip_force_N)
+    assert grips[1] > grips[0]
 
 
 def _receiver_in_transfer(pr: HumanParams, obj) -> tuple[SimulatedHuman, float, np.ndarray]:
@@ -688,7 +720,7 @@ def test_receiver_insists_when_the_object_does_not_come() -> None:
     efforts, ffs, backs = [], [], []
     while t < t0 + pr.transfer_duration_s + 1.5:
         t += 0.001
-        c = h.step(_obs(t, goal, normal=5.0, width=0.07, tangential=0.5 * W))
+        c = h.step(_obs(t, goal, normal=5.0, width=0.07, load=0.5 * W))
         efforts.append(c.signals["effort_N"])
         ffs.append(c.wrench_ff[2])
         backs.append(c.p_world_target[0] - goal[0])  # toward itself: +x
@@ -705,7 +737,7 @@ def test_receiver_insists_when_the_object_does_not_come() -> None:
     # The object comes: it stops insisting, holds the load its hold time, then retracts.
     for _ in range(400):
         t += 0.001
-        c = h.step(_obs(t, goal, normal=5.0, width=0.07, tangential=W))
+        c = h.step(_obs(t, goal, normal=5.0, width=0.07, load=W))
         if c.phase == "retract":
             break
         assert c.signals["effort_N"] == pytest.approx(pr.insist_max_N)
@@ -714,7 +746,7 @@ def test_receiver_insists_when_the_object_does_not_come() -> None:
     h0, t, goal = _receiver_in_transfer(dataclasses.replace(pr, insist_rate_N_s=0.0), obj)
     for _ in range(1500):
         t += 0.001
-        c = h0.step(_obs(t, goal, normal=5.0, width=0.07, tangential=0.5 * W))
+        c = h0.step(_obs(t, goal, normal=5.0, width=0.07, load=0.5 * W))
     assert c.signals["effort_N"] == 0.0
     assert c.wrench_ff[2] == pytest.approx(pr.load_compensation * W)
 
@@ -729,7 +761,7 @@ def test_giver_gives_its_support_away_over_unload_s_then_holds_on_if_nobody_take
     phases, ffs, times = [], [], []
     for _ in range(1200):
         t += 0.001
-        c = h.step(_obs(t, p, tangential=W, normal=5.0, partner=partner))
+        c = h.step(_obs(t, p, load=W, normal=5.0, partner=partner))
         phases.append(c.phase)
         ffs.append(c.wrench_ff[2])
         times.append(t)
@@ -758,7 +790,7 @@ def test_a_giver_whose_load_nobody_takes_does_not_follow_its_hand_down() -> None
     partner = low + obj.grasp_offset(False) - obj.grasp_offset(True)  # its hand went along
     for _ in range(3000):
         t += 0.001
-        c = h.step(_obs(t, low, tangential=0.87 * W, normal=5.0, partner=partner))
+        c = h.step(_obs(t, low, load=0.87 * W, normal=5.0, partner=partner))
         assert c.p_world_target[2] >= p[2] - 0.05 - pr.lower_m - 1e-9
     assert c.phase == "transfer" and c.wrench_ff[2] == 0.0  # unloaded, still holding
     assert c.p_world_target[2] > low[2] + 0.02 and c.grip_force_N > 0.0  # pushes it back up
@@ -772,11 +804,11 @@ def test_reach_is_exactly_the_minimum_jerk_profile() -> None:
     W = obj.weight_N
     start = np.array(pr.p_world_start)
     goal = np.array(pr.p_world_handover) + obj.grasp_offset(True)
-    h.reset(_obs(0.0, start, tangential=W, normal=12.0))
+    h.reset(_obs(0.0, start, load=W, normal=12.0))
     t, p, t0, n = 0.0, start, None, 0
     while t < 1.0:
         t += 0.001
-        c = h.step(_obs(t, p, tangential=W, normal=12.0, cues=("go",) if n == 0 else ()))
+        c = h.step(_obs(t, p, load=W, normal=12.0, cues=("go",) if n == 0 else ()))
         n += 1
         if c.phase == "reach":
             t0 = t if t0 is None else t0
@@ -792,9 +824,9 @@ def test_behaviour_holds_through_bad_samples_and_names_a_bad_quaternion() -> Non
     pr = HumanParams(load_filter_s=0.0)
     h = SimulatedHuman(pr, Role.RECEIVER, obj=obj)
     p = np.array(pr.p_world_start)
-    h.reset(_obs(0.0, p, tangential=2.0))
+    h.reset(_obs(0.0, p, load=2.0))
     assert h.felt_load_N == pytest.approx(2.0)
-    nan_obs = _obs(0.01, p, tangential=math.nan, normal=math.nan, width=math.nan)
+    nan_obs = _obs(0.01, p, load=math.nan, normal=math.nan, width=math.nan)
     nan_obs.object = TrackedPose(0.0, np.array([0.6, math.nan, 1.0]), Q_H.copy())
     c = h.step(nan_obs)  # a NaN sample is ignored: the last good estimate holds
     assert h.felt_load_N == pytest.approx(2.0) and c.signals["felt_load_N"] == pytest.approx(2.0)
@@ -960,7 +992,7 @@ def _drive_receiver(h: SimulatedHuman, p_obj: np.ndarray, t_end: float) -> list[
         width, normal, load = 0.11, 0.0, 0.0
         if closed:
             width, normal, load = 0.07, 5.0, out[-1][1].wrench_ff[2]
-        c = h.step(_obs(t, p, obj=p_obj, cues=cues, width=width, normal=normal, tangential=load))
+        c = h.step(_obs(t, p, obj=p_obj, cues=cues, width=width, normal=normal, load=load))
         cues = ()
         out.append((t, c))
         p = c.p_world_target.copy()

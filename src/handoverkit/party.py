@@ -99,6 +99,11 @@ class Observation:
             f_t2)`` and ``tau_n`` (``control.limit_surface``). Robots only
             (``None`` for a person and before the first sample); the array is
             shared by the observations until the next sample: do not write it.
+        touch_force_world_N: the net force the hand's fingertips exert on what
+            they touch, world frame, ``(3,)``, N: a person's sense of the
+            load's direction (fingertip shear felt with where the hand is;
+            Birznieks et al. 2001). People only (``None`` for a robot and
+            before the first sample).
         partner: latest tracked pose of the partner's hand, or ``None``.
         object: latest seen pose of the object (a marker or a vision
             system, with its own rate and latency), or ``None`` for parties
@@ -118,6 +123,7 @@ class Observation:
     finger_normal_N: np.ndarray | None = None
     finger_tangential_N: np.ndarray | None = None
     finger_wrench: np.ndarray | None = None
+    touch_force_world_N: np.ndarray | None = None
     partner: TrackedPose | None = None
     object: TrackedPose | None = None
     image: np.ndarray | None = None

@@ -9,9 +9,20 @@ weighs). Its :class:`~handoverkit.party.Command` goes to
 :class:`~handoverkit.sim.human_hand.HumanHand` in the simulation (the compliant arm
 and grip), or whatever drives a real hand.
 
-What it feels as **load** is the sum of the pads' tangential (friction) force
-magnitudes, low-pass filtered (``load_filter_s``): humans sense load as shear
-in the fingertips. Its **share** is that load over the object's weight. The
+What it feels as **load** is the upward part of the net force its fingertips
+exert on the object (``touch_force_world_N``, the vertical component;
+negative when it pushes down), low-pass filtered (``load_filter_s``): humans
+sense load as shear in the fingertips, and its direction with it
+(Birznieks et al. 2001), so a partner's pull, drag or squeeze is not felt as
+weight. Its **share** is that load over the object's weight. (It used to
+feel the sum of the pads' shear magnitudes: a robot dragging the object
+sideways, or a hammer's head twisting the pads, then read as load, and a
+receiver that felt "all of it" while carrying half retracted with a giver
+still holding on.) Its **grip** follows the shear itself, the sum of the
+pads' tangential force magnitudes (filtered alike): grip-load coupling
+scales grip with the load force on the fingertips in any direction,
+inertial forces included (Flanagan and Wing 1993), which is what keeps an
+object from slipping out of a hand that yanks it away. The
 pull of a partner it feels through its arm: how far its hand has been drawn
 from where it meant it to be (for a presenting giver, where it presented the
 object), along the direction it faces (toward the partner), times the arm
@@ -530,7 +541,8 @@ class SimulatedHuman:
         self._p_present = p_hold  # where a giver presented the object
         self._move_T = self.params.reach_duration_s
         self._goal = p_hold
-        self._load = 0.0
+        self._load = 0.0  # felt support, N (the upward fingertip force)
+        self._shear = 0.0  # felt shear, N (the pads' tangential magnitudes): the grip's input
         self._normal = (0.0, 0.0)
         self._width_hist = [float("nan")] * 3  # opening at t-40 ms, t-20 ms, now
         self._t_width = t
@@ -559,7 +571,13 @@ class SimulatedHuman:
     # -- sensing ---------------------------------------------------------------
 
     def _sense(self, obs: Observation, dt: float, p: list[float]) -> None:
-        ft, fn = obs.finger_tangential_N, obs.finger_normal_N
+        force, ft, fn = obs.touch_force_world_N, obs.finger_tangential_N, obs.finger_normal_N
+        tau = self.params.load_filter_s
+        a = 1.0 if tau <= 0.0 or dt <= 0.0 else dt / (tau + dt)
+        if force is not None and len(force) == 3:
+            values = _floats(force)
+            if _finite(values):
+                self._load += a * (values[2] - self._load)  # the upward part: world z is up
         if ft is not None:
             values = _floats(ft)
             if _finite(values):
@@ -567,9 +585,7 @@ class SimulatedHuman:
                 for v in values:
                     if v > 0.0:
                         raw += v
-                tau = self.params.load_filter_s
-                a = 1.0 if tau <= 0.0 or dt <= 0.0 else dt / (tau + dt)
-                self._load += a * (raw - self._load)
+                self._shear += a * (raw - self._shear)
         if fn is not None and len(fn) >= 2:
             values = _floats(fn)
             if _finite(values):
@@ -609,8 +625,13 @@ class SimulatedHuman:
 
     @property
     def felt_load_N(self) -> float:
-        """The filtered load felt in the fingertips, N."""
+        """The filtered load felt in the fingertips (the upward part of their force), N."""
         return self._load
+
+    @property
+    def felt_shear_N(self) -> float:
+        """The filtered shear felt in the fingertips (the grip's input), N."""
+        return self._shear
 
     @property
     def felt_share(self) -> float:
@@ -678,6 +699,7 @@ class SimulatedHuman:
             signals={
                 "felt_load_N": self._load,
                 "felt_share": self._load / self._weight,
+                "felt_shear_N": self._shear,
                 "grip_cmd_N": grip,
                 "pull_N": self._pull,
                 "effort_N": self._effort,
@@ -803,7 +825,7 @@ class SimulatedHuman:
             # Sharing only (seed 004 eq. 17): part of the weight, no raise, then abort.
             s = _smooth((t - self._t_phase) / pr.transfer_duration_s)
             load_ant = pr.abort_share * W * s
-            grip = max(self._grip(max(self._load, load_ant)), pr.grasp_force_N)
+            grip = max(self._grip(max(self._shear, load_ant)), pr.grasp_force_N)
             if t - self._t_phase < pr.transfer_duration_s + pr.abort_after_s:
                 # The arm's upward force is that share: feed-forward plus its own spring.
                 # Sideways it follows the object: it shares, it does not pull.
@@ -827,7 +849,7 @@ class SimulatedHuman:
             e = self._effort / self._k_t
             h, u = self._p_hold, self._u_front
             p_t = (h[0] - e * u[0], h[1] - e * u[1], h[2] + pr.raise_m * s - e * u[2])
-            grip = max(self._grip(max(self._load, load_ant)), pr.grasp_force_N)
+            grip = max(self._grip(max(self._shear, load_ant)), pr.grasp_force_N)
             if self._load >= full and s >= 1.0:
                 self._t_full = t if self._t_full is None else self._t_full
             else:
@@ -840,7 +862,7 @@ class SimulatedHuman:
             self._start_move((start[0], start[1], p_t[2]), pr.retract_duration_s, t)
         if self.phase in ("retract", "done"):
             p_t, v_t, tau = self._moving(t)
-            grip = self._grip(max(self._load, W))
+            grip = self._grip(max(self._shear, W))
             if tau >= 1.0 and self.phase == "retract":
                 self.phase = "done"
             return p_t, v_t, pr.load_compensation * W, grip
@@ -906,7 +928,7 @@ class SimulatedHuman:
         ff_hold = pr.load_compensation * min(load, W)
         if self.phase == "wait":
             # Anticipatory grip: never below the grip for the known weight while holding.
-            grip = self._grip(max(load, W))
+            grip = self._grip(max(self._shear, W))
             if not self._started(t):
                 return self._p_hold, _ZERO3, pr.load_compensation * W, grip
             self._enter("reach", t)
@@ -914,7 +936,7 @@ class SimulatedHuman:
         if self.phase == "reach":
             self._follow_partner(obs)
             p_t, v_t, tau = self._moving(t)
-            grip = self._grip(max(load, W))
+            grip = self._grip(max(self._shear, W))
             if tau < 1.0:
                 return p_t, v_t, pr.load_compensation * W, grip
             self._p_hold = self._goal
@@ -993,9 +1015,9 @@ class SimulatedHuman:
                 p_t = (h0, h1, z_catch)
                 v_t = _ZERO3
             if self.phase == "present":
-                grip = self._grip(max(load, W))
+                grip = self._grip(max(self._shear, W))
             else:
-                grip = self._grip(load)
+                grip = self._grip(self._shear)
             if self.phase == "transfer" and (low or pulled):
                 self._t_safe = t if self._t_safe is None else self._t_safe
             else:

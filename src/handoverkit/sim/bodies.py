@@ -25,6 +25,7 @@ robot         finger pads: normal, tangential force  ``finger``: 500 Hz, 2 ms
 robot         tactile fingertips: 6-D pad wrench     ``tactile``: 500 Hz, 2 ms
 robot         tracker of the partner's hand          ``tracker``: 120 Hz, 10 ms
 person        fingertips: normal, tangential force   ``touch``: 500 Hz, 60 ms
+person        fingertips: net force, world frame     ``touch``: 500 Hz, 60 ms
 person        sight of the partner's hand            ``vision``: 60 Hz, 100 ms
 person        sight of the object                    ``vision``: 60 Hz, 100 ms
 ============  =====================================  ==========================
@@ -343,10 +344,12 @@ class HumanBody:
         self.touch = SampledSensor(config.touch, 2 * len(self.pad_geoms), rng)
         self.sight_partner = SampledSensor(config.vision, 7, rng, noise_mask=_POSE_NOISE_MASK)
         self.sight_object = SampledSensor(config.vision, 7, rng, noise_mask=_POSE_NOISE_MASK)
+        (own,) = rng.spawn(1)  # a child stream: the draws above stay as they were
+        self.touch_force = SampledSensor(config.touch, 3, own)
 
     def sensors(self) -> tuple[SampledSensor, ...]:
         """Every sense of the body."""
-        return (self.touch, self.sight_partner, self.sight_object)
+        return (self.touch, self.sight_partner, self.sight_object, self.touch_force)
 
     def hand_pose(self) -> np.ndarray:
         """True grasp-frame pose of the hand ``[p; q]`` ``(7,)``."""
@@ -358,6 +361,8 @@ class HumanBody:
         if self.touch.due(t):
             n, s = contacts.pad_normal_N[self.name], contacts.pad_tangential_N[self.name]
             self.touch.push(t, np.concatenate((n, s)))
+        if self.touch_force.due(t):
+            self.touch_force.push(t, contacts.pad_force_world_N[self.name].sum(axis=0))
         if self.sight_partner.due(t):
             self.sight_partner.push(t, partner.hand_pose())
         if self.sight_object.due(t):
@@ -369,6 +374,7 @@ class HumanBody:
         hand = self.hand
         p, q = hand.pose()
         touch, _ = self.touch.read(t)
+        force, _ = self.touch_force.read(t)
         seen_partner, st_p = self.sight_partner.read(t)
         seen_obj, st_o = self.sight_object.read(t)
         k = len(self.pad_geoms)
@@ -380,6 +386,7 @@ class HumanBody:
             gripper_width_m=hand.width_m(),
             finger_normal_N=None if touch is None else touch[:k].copy(),
             finger_tangential_N=None if touch is None else touch[k:].copy(),
+            touch_force_world_N=None if force is None else force.copy(),
             partner=self._poses.get("partner", seen_partner, st_p),
             object=self._poses.get("object", seen_obj, st_o),
             cues=cues,

@@ -5,9 +5,10 @@ Once per physics step the world asks a :class:`ContactMonitor` for
 * the wrench each party's hand applies on the object, about the object's
   centre of mass in the world frame (ground truth for scoring, seed 000
   eq. 2), and whether each party touches the object;
-* each finger pad's normal and tangential force, and its full contact wrench
+* each finger pad's normal and tangential force, its full contact wrench
   in the pad's frame (what a 6-D tactile fingertip such as seed 004's
-  SUNTouch measures, II-A): the sum over *every* contact on the pad geom (the
+  SUNTouch measures, II-A), and the force of that wrench in the world frame
+  (``pad_force_world_N``): the sum over *every* contact on the pad geom (the
   object, another party's hand or body, the party's own other geoms, the
   environment). Which body the pad touched is not part of the reading; it is
   ground truth, kept in ``touching`` and ``wrench_on_object``;
@@ -117,6 +118,9 @@ class ContactState:
     # party -> (n_pads, 6): [f_n, f_t1, f_t2, tau_n, tau_1, tau_2] the pad exerts, pad
     # frame, about the pad centre (module docstring), N and N m
     pad_wrench: dict[str, np.ndarray]
+    # party -> (n_pads, 3): the force each pad exerts on whatever it touches, world frame,
+    # N (the force of ``pad_wrench``, not projected on the pad axes)
+    pad_force_world_N: dict[str, np.ndarray]
     object_on_environment: bool  # the object touches a geom of no party and not of the shelf
     parties_collide: bool  # geoms of two different parties touch
     object_on_shelf: bool = False  # the object touches a shelf geom (never a drop)
@@ -478,6 +482,10 @@ class ContactMonitor:
             pad_wrench={
                 n: v["pad_wrench"][s] for n, s in zip(self._names, self._pad_slices, strict=True)
             },
+            pad_force_world_N={
+                n: v["pad_wrench_world"][s, :3]
+                for n, s in zip(self._names, self._pad_slices, strict=True)
+            },
             object_on_environment=False,
             parties_collide=False,
             object_on_shelf=False,
@@ -691,6 +699,10 @@ class ContactMonitor:
             pad_tangential_N={n: np.array(pad_t[s]) for n, s in zip(names, slices, strict=True)},
             pad_wrench={
                 n: np.array(pad_w[s]).reshape(-1, 6) for n, s in zip(names, slices, strict=True)
+            },
+            pad_force_world_N={
+                n: np.array(pad_ww[s], dtype=float).reshape(-1, 6)[:, :3]
+                for n, s in zip(names, slices, strict=True)
             },
             object_on_environment=on_env,
             parties_collide=collide,

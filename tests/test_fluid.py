@@ -116,7 +116,9 @@ def test_the_giver_heads_for_the_handover_point_carrying_the_weight():
     np.testing.assert_array_equal(cmd.stiffness[:3], 0.0)  # velocity tracking (V-B)
     weight = get_object("bottle").mass_kg * 9.81
     assert cmd.wrench_ff[2] == pytest.approx(weight)  # alpha g with alpha = 1
-    assert cmd.grip_force_N == pytest.approx(20.0, rel=0.1) and cmd.phase == "approach"
+    # At least the full-load grip (the learned givers squeeze a little harder while they
+    # carry the object fast), at most the cap of 1.5 times it.
+    assert 0.9 * 20.0 <= cmd.grip_force_N <= 1.5 * 20.0 and cmd.phase == "approach"
 
 
 def test_a_falling_load_share_opens_the_hand_smoothly_wherever_the_arm_is():

@@ -569,6 +569,21 @@ def test_fit_rejects_what_it_cannot_learn_from(demos):
         fit_fluid_model(no_pass)
 
 
+def test_a_false_start_is_left_out_of_what_is_learned(demos):
+    # A bump from below early in the reach: the share falls to 0.3 and comes back.
+    d = demos[0]
+    win = fluid._window(d, ALPHA_FULL)
+    assert win.passing < win.stop  # the demonstration's transfer
+    i0 = max(win.start + (win.passing - win.start) // 3, 1)
+    i1 = i0 + (win.passing - i0) // 3
+    alpha = d.alpha_g.copy()
+    alpha[i0:i1] = 0.3
+    bumped = fluid._window(dataclasses.replace(d, alpha_g=alpha), ALPHA_FULL)
+    assert bumped.passing == win.passing and bumped.stop == win.stop  # the last transfer
+    assert bumped.start == i1  # from the return to full load on
+    assert np.all(alpha[bumped.start : bumped.passing] >= ALPHA_FULL)
+
+
 # --------------------------------------------------------------------------- files
 
 

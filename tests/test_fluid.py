@@ -71,6 +71,7 @@ def test_the_defaults_are_the_baselines_and_bad_settings_are_refused():
     )  # seed 000 VI-3: "the same as in our controller"
     assert (p.pregrasp_m, p.contact_force_N) == (t.pregrasp_m, t.contact_force_N) == (0.06, 1.5)
     assert (p.max_speed_mps, p.orientation_stiffness, p.grip_safety) == (0.5, 30.0, 1.5)
+    assert p.open_below_N == 0.5
     assert FluidController._HOLD_STIFFNESS == t.stiffness  # before "go": the baseline's hold
     assert CONTROLLERS["fluid"].scenarios == ("r2h", "h2r")
     for bad in ({"grip_force_N": -1.0}, {"max_speed_mps": 0.0}, {"close_near_m": 0.05}):
@@ -134,7 +135,7 @@ def test_a_falling_load_share_opens_the_hand_smoothly_wherever_the_arm_is():
         for _ in range(400):  # the load gone: the grip state settles
             grips.append(ctrl.step(obs(1.5, p)).grip_force_N)
         g = np.asarray(grips)
-        assert g[0] > 15.0 and g[-1] == pytest.approx(0.0, abs=0.5)
+        assert g[0] > 15.0 and g[-1] == 0.0  # exactly 0: a parallel gripper opens
         assert np.max(np.abs(np.diff(g))) < 1.0  # no switch: no step in the command
         mid = g[250:350]
         assert np.all(mid > 0.5) and np.all(mid < g[0])  # part-way open while half-carried
@@ -147,7 +148,8 @@ def test_the_friction_floor_keeps_what_the_hand_carries_from_slipping():
     floor = 1.5 * obj.mass_kg * 9.81 / (2 * obj.friction[0])
     for alpha in (1.0, 0.6, 0.3):
         fake.alpha = alpha
-        assert ctrl.step(obs(0.9, START)).grip_force_N >= min(alpha * floor, 30.0) - 1e-9
+        want = min(alpha * floor, 30.0) - FluidParams().open_below_N
+        assert ctrl.step(obs(0.9, START)).grip_force_N >= want - 1e-9
 
 
 def test_the_receiver_stays_open_away_from_the_object_and_closes_at_it():
@@ -276,6 +278,36 @@ def test_the_fluid_giver_never_drops_the_object_against_off_nominal_partners(cas
     m = res.metrics
     assert m["failure"] != "drop", m
     assert m["success"], m
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "case",
+    [
+        {},
+        {"human_profile": "hasty"},
+        {"human_profile": "firm"},
+        {"object_mass_scale": 2.0},
+        {"object_friction_scale": 0.5},
+    ],
+    ids=["nominal", "hasty", "firm", "heavy", "slippery"],
+)
+def test_the_fluid_receiver_takes_the_object_from_off_nominal_partners(case):
+    # Issue 8 section 4, the receiver: no tug of war. The `late` giver of this seed is
+    # the one failure the README reports (a runaway lift), so it is not asserted here.
+    from handoverkit.runner import RunOptions, run
+    from handoverkit.workers import trial_seed
+
+    res = run(
+        RunOptions(
+            scenario="h2r",
+            overrides={"seed": trial_seed(0, 0), "controller": "fluid", **case},
+            progress=False,
+        )
+    )
+    m = res.metrics
+    assert m["success"], m
+    assert m["internal_force_max_N"] < 10.0, m  # the threshold receiver's is 10-13 N here
 
 
 def test_a_receiver_carries_nothing_its_fingertips_do_not_touch():

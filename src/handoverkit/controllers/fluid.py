@@ -41,7 +41,14 @@ Every tick, from sensed signals only:
    touch the handle at ``alpha_g = 0`` before their fingers open; a parallel
    gripper that kept a few newtons there would hold on). A friction floor
    keeps whatever share ``alpha`` the hand carries from slipping:
-   ``alpha m g / (2 mu) * safety``, continuous in ``alpha``.
+   ``alpha m g / (2 mu) * safety``, continuous in ``alpha``. A giver commands
+   that grip less ``open_below_N`` (0.5 N), clipped at 0: a parallel gripper
+   closes on any positive force, and the DS grip approaches its empty value
+   only exponentially, so without it the released gripper stayed closed on
+   the object with a vanishing force (0.17 N 0.3 s after its share reached
+   0, 0.002 N after 0.5 s), touching it, and a partner retracting with the
+   object dragged the robot's hand along (the two ``late`` stalemates of
+   ``benchmarks/bench_robustness.py``, seeds 1216546553 and 23012616).
    A **receiver** waits short of its grasp point along its approach axis
    while the giver is away and advances onto it as the giver arrives
    (``pregrasp_m`` scaled by a smoothstep of ``z``), and closes on the object
@@ -167,6 +174,8 @@ class FluidParams:
             hand frames are human hands).
         align_gain_per_s: an approaching receiver's speed toward its approach
             axis per metre off it, 1/s (module docstring, item 7).
+        open_below_N: a giver's gripper command is its grip less this, clipped
+            at 0, N (module docstring, item 6).
     """
 
     model: str | None = None
@@ -181,6 +190,7 @@ class FluidParams:
     max_speed_mps: float = 0.5  # m/s
     orientation_stiffness: float = 30.0  # N m/rad, the threshold baseline's
     align_gain_per_s: float = 4.0  # 1/s
+    open_below_N: float = 0.5  # N
 
     def __post_init__(self) -> None:
         if self.model is not None:
@@ -192,6 +202,7 @@ class FluidParams:
         for name in (
             "grip_force_N", "grip_safety", "alpha_filter_s", "max_speed_mps",
             "orientation_stiffness", "contact_force_N", "pregrasp_z_m", "align_gain_per_s",
+            "open_below_N",
         ):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not (
@@ -462,7 +473,12 @@ class FluidController:
         p = self.params
         mapped = p.grip_force_N * (self._u - self._u_empty) / self._u_span
         grip = max(mapped, alpha * self._floor_per_alpha)
-        if not self._giver:
+        if self._giver:
+            # Any force above zero keeps a parallel gripper closed: the DS grip's
+            # exponential tail would hold the released object, so the command is
+            # the grip less a little, clipped at 0.
+            grip = grip - p.open_below_N if grip > p.open_below_N else 0.0
+        else:
             # Any force above zero closes a parallel gripper until its fingers meet
             # something: the receiver's command is its grip scaled by how much it
             # should be closing, exactly 0 away from the object.

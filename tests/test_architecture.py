@@ -22,8 +22,10 @@ PARTY_SIDE = (
     "handoverkit.objects",
     "handoverkit.party",
     "handoverkit.perception",
+    "handoverkit.hardware",
 )
-"""What a party (a controller, the simulated person) may use: none of it needs the simulator."""
+"""What a party (a controller, the simulated person) may use, and the real-robot backends
+that run one (``hardware``): none of it needs the simulator."""
 
 
 def _module_name(path: Path) -> str:

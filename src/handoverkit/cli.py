@@ -75,6 +75,16 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
     p.add_argument("--video", action="store_true", help="also render DIR/trial.mp4 (needs GL)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--robot", default=None, metavar="libfranka://HOST",
+        help="r2h/h2r on a Franka FR3 (or franky-sim) through libfranka instead of the "
+        "simulation; records DIR/trial.mcap (sensed signals) and DIR/stats.json",
+    )  # fmt: skip
+    p.add_argument(
+        "--dry-run", action="store_true",
+        help="--robot: run the controller on the live state but write zero torque",
+    )  # fmt: skip
+    p.add_argument("--seconds", type=float, default=10.0, help="--robot: how long to run, s")
     p.set_defaults(func=_cmd_run)
 
 
@@ -250,6 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    if args.robot is not None:
+        return _run_on_robot(args)
     from handoverkit.runner import RunOptions, run, summary_table
 
     overrides = {
@@ -279,6 +291,49 @@ def _cmd_run(args: argparse.Namespace) -> int:
         for note in result.notes:
             console.print(note, markup=False, highlight=False)  # notes are plain text
     return EXIT_OK
+
+
+def _run_on_robot(args: argparse.Namespace) -> int:
+    """``run --robot libfranka://HOST``: the controller on a real robot (hardware.franka)."""
+    from handoverkit.hardware.franka import (
+        FrankaParams,
+        RobotController,
+        parse_robot_url,
+        run_franka,
+    )
+    from handoverkit.party import Role
+    from handoverkit.recording import write_trial
+
+    host = parse_robot_url(args.robot)
+    roles = {"r2h": Role.GIVER, "h2r": Role.RECEIVER}
+    if args.scenario not in roles:
+        raise ConfigError(
+            f"--robot: runs r2h or h2r (the robot gives or receives), got {args.scenario!r}"
+        )
+    for flag, value in (("--seed", args.seed), ("--human-profile", args.human_profile),
+                        ("--shelf", args.shelf), ("--config", args.config)):  # fmt: skip
+        if value is not None:
+            raise ConfigError(f"--robot: {flag} belongs to the simulation")
+    party = RobotController(
+        args.controller or "threshold",
+        roles[args.scenario],
+        object_name=args.object_name or "bottle",
+        params=None if args.model is None else {"model": str(args.model)},
+    )
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+    run = run_franka(
+        party, host, params=FrankaParams(dry_run=args.dry_run), duration_s=args.seconds
+    )
+    if args.out is not None:
+        write_trial(run.trial, args.out / "trial.mcap")
+        (args.out / "stats.json").write_text(json.dumps(run.stats, indent=2, sort_keys=True))
+    if args.json:
+        print(json.dumps(run.stats, indent=2, sort_keys=True))
+    else:
+        for key in sorted(run.stats):
+            print(f"{key:34s} {run.stats[key]}")
+    return EXIT_OK if not str(run.stats["stopped_by"]).startswith("exception") else EXIT_ERROR
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:

@@ -1,0 +1,218 @@
+"""The libfranka backend (issue 12): its pure parts here, its loop on loopback against franky-sim.
+
+The loopback tests start franky-sim (a MuJoCo FR3 behind libfranka's own
+protocol) in a subprocess on 127.0.0.1 and drive it with pylibfranka. They
+assert outcomes (where the arm went, what the gripper did, why the loop
+stopped), never timing: the 2-core CI machine runs the simulator below real
+time.
+"""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from handoverkit.errors import ConfigError
+from handoverkit.hardware.franka import (
+    FR3_JOINT_MAX_RAD,
+    FrankaParams,
+    SafetyStop,
+    check_safety,
+    franka_observation,
+    franky_sim_server,
+    parse_robot_url,
+    robot_arrays,
+    run_franka,
+)
+from handoverkit.party import Command, Observation, Role
+from handoverkit.spatial import quat_from_axis_angle
+
+HOST = "127.0.0.1"
+
+
+# --------------------------------------------------------------------------- pure parts
+
+
+def test_robot_urls_and_settings():
+    assert parse_robot_url("libfranka://172.16.0.2") == "172.16.0.2"
+    assert parse_robot_url("libfranka://robot.lab/") == "robot.lab"
+    for bad in ("172.16.0.2", "libfranka://", "tcp://x", "libfranka://a/b"):
+        with pytest.raises(ConfigError, match="libfranka://HOST"):
+            parse_robot_url(bad)
+    p = FrankaParams()
+    assert p.max_torque_rate_Nm_s == 900.0 and p.realtime == "ignore"  # below the 1000 reflex
+    imp = p.impedance_params()
+    assert imp.torque_limits == (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+    assert imp.max_torque_rate == 900.0
+    for bad in (
+        {"max_torque_rate_Nm_s": 1000.0},
+        {"realtime": "soft"},
+        {"workspace_min_m": (1.0, 0.0, 0.0), "workspace_max_m": (0.5, 1.0, 1.0)},
+        {"gripper_speed_mps": -0.1},
+    ):
+        with pytest.raises(ConfigError, match="FrankaParams"):
+            FrankaParams(**bad)
+
+
+def _fake_state(p, R, q_joints=None):
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p
+    EE_T_K = np.eye(4)
+    EE_T_K[2, 3] = 0.05  # the stiffness frame 5 cm along the EE's z
+    state = SimpleNamespace(
+        O_T_EE=T.ravel(order="F").tolist(),  # libfranka: column-major
+        EE_T_K=EE_T_K.ravel(order="F").tolist(),
+        q=list(np.zeros(7) if q_joints is None else q_joints),
+        dq=[0.1] * 7,
+        K_F_ext_hat_K=[0.0, 0.0, -5.0, 0.0, 0.0, 0.0],
+    )
+    J = np.arange(42, dtype=float).reshape(6, 7)
+    model = SimpleNamespace(
+        zero_jacobian=lambda s: J.ravel(order="F").tolist(),
+        mass=lambda s: (np.eye(7) * 2.0).ravel(order="F").tolist(),
+        coriolis=lambda s: [0.0] * 7,
+    )
+    return state, model, J
+
+
+def test_the_observation_reads_libfrankas_column_major_state():
+    R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 90 deg about z
+    p = np.array([0.5, 0.1, 0.4])
+    state, model, J = _fake_state(p, R)
+    a = robot_arrays(state, model)
+    np.testing.assert_allclose(a.p_ee, p)
+    np.testing.assert_allclose(a.q_ee, quat_from_axis_angle([0.0, 0.0, np.pi / 2]), atol=1e-12)
+    np.testing.assert_allclose(a.J, J)
+    np.testing.assert_allclose(a.p_K, p + np.array([0.0, 0.0, 0.05]))
+    obs = franka_observation(1.5, a, gripper_width_m=0.07, grip_force_N=20.0, grasped=True)
+    assert isinstance(obs, Observation) and obs.t_s == 1.5
+    np.testing.assert_allclose(obs.twist_world_ee, J @ np.full(7, 0.1))
+    np.testing.assert_allclose(obs.wrench_ft, [0.0, 0.0, -5.0, 0.0, 0.0, 0.0])
+    # The Franka Hand senses no finger force: the commanded force while it reports a grasp.
+    np.testing.assert_array_equal(obs.finger_normal_N, [20.0, 20.0])
+    open_obs = franka_observation(1.5, a, grip_force_N=20.0, grasped=False)
+    np.testing.assert_array_equal(open_obs.finger_normal_N, [0.0, 0.0])
+    ft = np.arange(6.0)
+    np.testing.assert_array_equal(franka_observation(0.0, a, wrench_ft=ft).wrench_ft, ft)
+
+
+def test_safety_stops_near_a_joint_limit_and_outside_the_workspace():
+    params = FrankaParams()
+    q_ok = np.array([0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.7])
+    state, model, _ = _fake_state(np.array([0.5, 0.0, 0.4]), np.eye(3), q_ok)
+    check_safety(robot_arrays(state, model), params)  # fine
+    q_near = q_ok.copy()
+    q_near[1] = FR3_JOINT_MAX_RAD[1] - 0.01
+    state, model, _ = _fake_state(np.array([0.5, 0.0, 0.4]), np.eye(3), q_near)
+    with pytest.raises(SafetyStop, match="joint 2"):
+        check_safety(robot_arrays(state, model), params)
+    state, model, _ = _fake_state(np.array([0.5, 0.0, 1.5]), np.eye(3), q_ok)
+    with pytest.raises(SafetyStop, match="workspace"):
+        check_safety(robot_arrays(state, model), params)
+
+
+# --------------------------------------------------------------------------- loopback
+
+
+@pytest.fixture(scope="module")
+def server():
+    """franky-sim's MuJoCo FR3 on 127.0.0.1 (TCP 1337 robot, 1338 gripper, UDP state)."""
+    pytest.importorskip("franky_sim")
+    pytest.importorskip("pylibfranka")
+    with franky_sim_server(HOST) as host:
+        yield host
+
+
+class Hold:
+    """A test party: holds its start pose plus an offset, with a grip schedule."""
+
+    role = Role.GIVER
+
+    def __init__(self, offset=(0.0, 0.0, 0.0), grips=((0.0, 0.0),), fail_at_s=None):
+        self.offset = np.asarray(offset, float)
+        self.grips = grips  # (from time s, force N)
+        self.fail_at_s = fail_at_s
+
+    def reset(self, obs):
+        self.p0, self.q0 = obs.p_world_ee.copy(), obs.q_world_ee.copy()
+
+    def step(self, obs):
+        if self.fail_at_s is not None and obs.t_s >= self.fail_at_s:
+            raise RuntimeError("the controller failed")
+        grip = [f for t0, f in self.grips if obs.t_s >= t0][-1]
+        return Command(
+            p_world_target=self.p0 + self.offset,
+            q_world_target=self.q0,
+            stiffness=np.array([600.0, 600.0, 600.0, 30.0, 30.0, 30.0]),
+            grip_force_N=grip,
+            phase="hold",
+        )
+
+
+def _no_gripper(**kw):
+    return FrankaParams(gripper=False, **kw)
+
+
+def test_the_arm_follows_the_commanded_impedance(server):
+    party = Hold(offset=(0.0, 0.0, 0.03))
+    run = run_franka(party, server, params=_no_gripper(), duration_s=1.5, go_at_s=None)
+    assert run.stats["stopped_by"] == "duration", run.stats
+    assert run.stats["cycles"] >= 1400
+    pose = run.trial.values("/giver/ee/pose")
+    target = party.p0 + party.offset
+    assert np.linalg.norm(pose[-1, :3] - target) < 0.01  # 3 cm up, within 1 cm
+    assert np.linalg.norm(pose[-1, :3] - party.p0) > 0.02
+    tau = run.trial.values("/giver/cmd/torque")
+    assert np.max(np.abs(np.diff(tau, axis=0))) <= 0.9 + 1e-9  # 900 N m/s at 1 ms
+
+
+def test_dry_run_writes_no_torque_and_records_what_it_would_have(server):
+    party = Hold(offset=(0.0, 0.0, 0.03))
+    run = run_franka(party, server, params=_no_gripper(dry_run=True), duration_s=0.8)
+    pose = run.trial.values("/giver/ee/pose")
+    assert np.linalg.norm(pose[-1, :3] - party.p0) < 0.003  # the robot held itself
+    assert np.max(np.abs(run.trial.values("/giver/cmd/torque"))) > 1.0  # what it would have sent
+
+
+def test_an_exception_stops_the_loop_cleanly_and_the_robot_stays_usable(server):
+    run = run_franka(Hold(fail_at_s=0.3), server, params=_no_gripper(), duration_s=5.0)
+    assert run.stats["stopped_by"].startswith("exception: RuntimeError"), run.stats
+    assert run.stats["robot_time_s"] < 1.0
+    again = run_franka(Hold(), server, params=_no_gripper(), duration_s=0.2)  # reconnects
+    assert again.stats["stopped_by"] == "duration"
+
+
+def test_leaving_the_workspace_is_a_safety_stop(server):
+    # A box that excludes where the arm starts: the first cycle stops it.
+    params = _no_gripper(workspace_min_m=(0.7, -0.6, 0.05), workspace_max_m=(0.9, 0.6, 1.0))
+    run = run_franka(Hold(), server, params=params, duration_s=2.0)
+    assert run.stats["stopped_by"].startswith("safety: TCP"), run.stats
+
+
+def test_the_gripper_opens_and_closes_on_command(server):
+    party = Hold(grips=((0.0, 0.0), (1.5, 20.0)))
+    run = run_franka(party, server, params=FrankaParams(), duration_s=3.5, go_at_s=None)
+    assert run.stats["stopped_by"] == "duration", run.stats
+    w = run.trial.series("/giver/grip/width")
+    widths = np.asarray(w.values)[:, 0]
+    t = np.asarray(w.t)
+    assert np.nanmax(widths[t < 1.5]) > 0.07  # opened on a zero-force command
+    assert widths[-1] < 0.02  # closed on the 20 N grasp (nothing between the fingers)
+
+
+def test_handoverkit_run_drives_a_controller_on_the_robot(server, tmp_path, capsys):
+    from handoverkit.cli import main
+    from handoverkit.recording import read_trial
+
+    url = f"libfranka://{server}"
+    argv = ["run", "r2h", "--controller", "threshold", "--robot", url, "--seconds", "0.6"]
+    assert main([*argv, "--dry-run", "--json", "--out", str(tmp_path)]) == 0
+    stats = json.loads(capsys.readouterr().out)
+    assert stats["stopped_by"] == "duration" and stats["cycles"] >= 500
+    trial = read_trial(tmp_path / "trial.mcap")  # sensed signals only: no ground truth here
+    assert "/giver/ee/pose" in trial and not any(t.startswith("/truth") for t in trial.topics)
+    assert main(["run", "h2h", "--robot", url]) != 0  # no robot in h2h
+    assert "r2h or h2r" in capsys.readouterr().err

@@ -250,62 +250,40 @@ def test_run_takes_a_model_file_and_refuses_a_missing_one(tmp_path, capsys):
     assert DEFAULT_MODEL_FILE == "fluid_model.json"
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    "case",
-    [
-        {"human_profile": "late"},
-        {"human_profile": "hasty"},
-        {"human_profile": "firm"},
-        {"object_mass_scale": 2.0},
-        {"object_friction_scale": 0.5},
-    ],
-    ids=["late", "hasty", "firm", "heavy", "slippery"],
-)
-def test_the_fluid_giver_never_drops_the_object_against_off_nominal_partners(case):
-    # Issue 8 section 4: people outside the nominal ranges, and an object heavier or more
-    # slippery than the robot is told; benchmarks/bench_robustness.py runs more seeds.
+OFF_NOMINAL = {
+    "late": {"human_profile": "late"},
+    "hasty": {"human_profile": "hasty"},
+    "firm": {"human_profile": "firm"},
+    "heavy": {"object_mass_scale": 2.0},
+    "slippery": {"object_friction_scale": 0.5},
+}
+"""Issue 8 section 4: people outside the nominal ranges, and an object heavier or more
+slippery than the robot is told; benchmarks/bench_robustness.py runs more seeds."""
+
+
+def _fluid_trial(scenario: str, case: dict) -> dict:
+    """The metrics of the bench's first trial of ``scenario`` with the fluid robot."""
     from handoverkit.runner import RunOptions, run
     from handoverkit.workers import trial_seed
 
-    res = run(
-        RunOptions(
-            scenario="r2h",
-            overrides={"seed": trial_seed(0, 0), "controller": "fluid", **case},
-            progress=False,
-        )
-    )
-    m = res.metrics
+    overrides = {"seed": trial_seed(0, 0), "controller": "fluid", **case}
+    return run(RunOptions(scenario=scenario, overrides=overrides, progress=False)).metrics
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(OFF_NOMINAL))
+def test_the_fluid_giver_never_drops_the_object_against_off_nominal_partners(name):
+    m = _fluid_trial("r2h", OFF_NOMINAL[name])
     assert m["failure"] != "drop", m
     assert m["success"], m
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "case",
-    [
-        {},
-        {"human_profile": "hasty"},
-        {"human_profile": "firm"},
-        {"object_mass_scale": 2.0},
-        {"object_friction_scale": 0.5},
-    ],
-    ids=["nominal", "hasty", "firm", "heavy", "slippery"],
-)
-def test_the_fluid_receiver_takes_the_object_from_off_nominal_partners(case):
-    # Issue 8 section 4, the receiver: no tug of war. The `late` giver of this seed is
-    # the one failure the README reports (a runaway lift), so it is not asserted here.
-    from handoverkit.runner import RunOptions, run
-    from handoverkit.workers import trial_seed
-
-    res = run(
-        RunOptions(
-            scenario="h2r",
-            overrides={"seed": trial_seed(0, 0), "controller": "fluid", **case},
-            progress=False,
-        )
-    )
-    m = res.metrics
+@pytest.mark.parametrize("name", ["nominal", "hasty", "firm", "heavy", "slippery"])
+def test_the_fluid_receiver_takes_the_object_from_off_nominal_partners(name):
+    # The receiver: no tug of war. The `late` giver of this seed is the one failure the
+    # README reports (a runaway lift), so it is not asserted here.
+    m = _fluid_trial("h2r", OFF_NOMINAL.get(name, {}))
     assert m["success"], m
     assert m["internal_force_max_N"] < 10.0, m  # the threshold receiver's is 10-13 N here
 

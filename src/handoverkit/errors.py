@@ -67,3 +67,14 @@ def require_finite(name: str, value: object) -> None:
     arr = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{name}: expected finite values, got {arr!r}")
+
+
+def require_time_step(owner: str, dt_s: object) -> float:
+    """``dt_s`` as a float; :class:`InputError` naming ``owner`` unless it is finite and > 0 s."""
+    try:
+        dt = float(dt_s)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        dt = float("nan")
+    if isinstance(dt_s, bool) or not 0.0 < dt < float("inf"):
+        raise InputError(f"{owner}: dt_s expected a finite number > 0 (s), got {dt_s!r}")
+    return dt

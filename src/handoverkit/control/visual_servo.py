@@ -100,7 +100,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handoverkit.errors import ConfigError, InputError
+from handoverkit.errors import ConfigError, InputError, require_time_step
 from handoverkit.spatial import cross3, matrix_from_quat, skew
 
 __all__ = [
@@ -216,16 +216,6 @@ def _twist(v: object, fn: str, name: str = "v") -> np.ndarray:
     return _vector(v, 6, fn, name, "a twist [v; omega], m/s and rad/s")
 
 
-def _dt(dt_s: object, fn: str) -> float:
-    try:
-        dt = float(dt_s)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        dt = math.nan
-    if isinstance(dt_s, bool) or not 0.0 < dt < math.inf:
-        raise InputError(f"{fn}: dt_s expected a finite number > 0 (s), got {dt_s!r}")
-    return dt
-
-
 # --------------------------------------------------------------------------- the model
 
 
@@ -299,7 +289,7 @@ def feature_rotation_matrix(omega: object, dt_s: float, n_points: int = 1) -> np
         InputError: wrong shape, non-finite ``omega``, ``dt_s <= 0``.
     """
     w = _vector(omega, 3, "feature_rotation_matrix", "omega", "rad/s")
-    rot, _ = _rotation_and_step(w, _dt(dt_s, "feature_rotation_matrix"))
+    rot, _ = _rotation_and_step(w, require_time_step("feature_rotation_matrix", dt_s))
     return _block_diagonal(rot, n_points)
 
 
@@ -322,7 +312,7 @@ def feature_step_matrix(omega: object, dt_s: float, n_points: int = 1) -> np.nda
         InputError: wrong shape, non-finite ``omega``, ``dt_s <= 0``.
     """
     w = _vector(omega, 3, "feature_step_matrix", "omega", "rad/s")
-    _, step = _rotation_and_step(w, _dt(dt_s, "feature_step_matrix"))
+    _, step = _rotation_and_step(w, require_time_step("feature_step_matrix", dt_s))
     return _block_diagonal(step, n_points)
 
 
@@ -352,7 +342,7 @@ def predict_features(s: object, v: object, dt_s: float) -> np.ndarray:
     """
     fn = "predict_features"
     pts = _features(s, fn)
-    out = _predict(pts, _twist(v, fn), _dt(dt_s, fn))
+    out = _predict(pts, _twist(v, fn), require_time_step(fn, dt_s))
     return out if np.ndim(s) == 2 else out.reshape(-1)  # type: ignore[arg-type]
 
 
@@ -414,7 +404,7 @@ def feature_model_jacobians(s: object, v: object, dt_s: float) -> tuple[np.ndarr
     """
     fn = "feature_model_jacobians"
     pts = _features(s, fn)
-    _, rot, jac_v = _predict_with_jacobians(pts, _twist(v, fn), _dt(dt_s, fn))
+    _, rot, jac_v = _predict_with_jacobians(pts, _twist(v, fn), require_time_step(fn, dt_s))
     return np.kron(np.eye(pts.shape[0]), rot), jac_v
 
 
@@ -617,7 +607,7 @@ class VisualServoEKF:
             InputError: ``v_c`` of the wrong shape or not finite, ``dt_s <= 0``.
         """
         fn = "VisualServoEKF.predict"
-        self._predict(_twist(v_c, fn, "v_c"), _dt(dt_s, fn))
+        self._predict(_twist(v_c, fn, "v_c"), require_time_step(fn, dt_s))
 
     def _predict(self, v_c: np.ndarray, dt_s: float) -> None:
         n, m = self._n, 3 * self._n
@@ -659,7 +649,7 @@ class VisualServoEKF:
                 f"points of reset, got {y_arr.shape}"
             )
         v = _twist(v_c, fn, "v_c")
-        dt = _dt(dt_s, fn)
+        dt = require_time_step(fn, dt_s)
         self._predict(v, dt)
         y_flat = y_arr.reshape(m)
         self.corrected_ = bool(np.isfinite(y_flat).all())

@@ -65,6 +65,7 @@ period was longer than 1 ms) and why it stopped.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import importlib.util
 import math
 import multiprocessing as mp
@@ -199,8 +200,6 @@ class FrankaParams:
 
     def impedance_params(self) -> ImpedanceParams:
         """The impedance law's settings with the FR3's torque limits and this rate limit."""
-        import dataclasses
-
         return dataclasses.replace(
             self.impedance,
             torque_limits=FR3_TORQUE_LIMITS_NM,

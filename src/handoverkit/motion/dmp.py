@@ -77,7 +77,7 @@ import numpy as np
 
 import handoverkit.motion._dmp_kernel as _kernel
 from handoverkit import jit
-from handoverkit.errors import ConfigError, InputError
+from handoverkit.errors import ConfigError, InputError, require_time_step
 from handoverkit.spatial import (
     SMALL_ANGLE,
     UNIT_TOL,
@@ -192,16 +192,6 @@ def _check_keys(owner: str, data: Mapping[str, Any], required: tuple[str, ...]) 
             f"{owner}.from_dict: expected keys {list(required)}; "
             f"missing {missing}, unknown {unknown}"
         )
-
-
-def _check_dt(owner: str, dt_s: object) -> float:
-    try:
-        dt = float(dt_s)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        dt = math.nan
-    if isinstance(dt_s, bool) or not 0.0 < dt < math.inf:
-        raise InputError(f"{owner}: dt_s expected a finite number > 0 (s), got {dt_s!r}")
-    return dt
 
 
 def _check_speed(owner: str, speed: float) -> float:
@@ -910,7 +900,7 @@ def step_position_dmp(dmp: PositionDMP, state: PositionDMPState, dt_s: float) ->
     Returns:
         The new state (the goal, start and ``tau`` carried over).
     """
-    dt = _check_dt("step_position_dmp", dt_s)
+    dt = require_time_step("step_position_dmp", dt_s)
     gn = dmp.gains
     tau = state.tau_s
     n = _n_substeps(dt, tau, gn.alpha_z)
@@ -945,7 +935,7 @@ def step_quaternion_dmp(
     Returns:
         The new state.
     """
-    dt = _check_dt("step_quaternion_dmp", dt_s)
+    dt = require_time_step("step_quaternion_dmp", dt_s)
     gn = dmp.gains
     tau = state.tau_s
     n = _n_substeps(dt, tau, gn.alpha_z)
@@ -965,7 +955,7 @@ def step_quaternion_dmp(
 
 
 def _n_steps(owner: str, dt_s: float, duration_s: float) -> int:
-    dt = _check_dt(owner, dt_s)
+    dt = require_time_step(owner, dt_s)
     duration = _positive(owner, "duration_s", duration_s)
     return max(1, round(duration / dt))
 
@@ -1278,7 +1268,7 @@ class CartesianDMP:
     def step(self, dt_s: float) -> np.ndarray:
         """Advance by ``dt_s`` (s, > 0, any size) and return the new pose, shape ``(7,)``."""
         if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
-            dt_s = _check_dt("CartesianDMP.step", dt_s)  # an int, numpy scalar, or an error
+            dt_s = require_time_step("CartesianDMP.step", dt_s)  # an int, numpy scalar, or an error
         if self.compiled:
             _kernel.dmp_step(self._state, self._vec, self._at, dt_s, self._out)
         else:
@@ -1299,7 +1289,7 @@ class CartesianDMP:
             InputError: a bad ``dt_s`` or ``out``.
         """
         if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
-            dt_s = _check_dt("CartesianDMP.step_into", dt_s)
+            dt_s = require_time_step("CartesianDMP.step_into", dt_s)
         if not (type(out) is np.ndarray and out.shape == (13,)):
             raise InputError("CartesianDMP.step_into: out expected an array of shape (13,)")
         if self.compiled:

@@ -216,3 +216,29 @@ def test_handoverkit_run_drives_a_controller_on_the_robot(server, tmp_path, caps
     assert "/giver/ee/pose" in trial and not any(t.startswith("/truth") for t in trial.topics)
     assert main(["run", "h2h", "--robot", url]) != 0  # no robot in h2h
     assert "r2h or h2r" in capsys.readouterr().err
+
+
+def test_run_on_the_robot_reads_the_wrist_wrench_from_a_net_ft_box(server, tmp_path, capsys):
+    from handoverkit.cli import main
+    from handoverkit.hardware.ft import FakeNetFT
+    from handoverkit.recording import read_trial
+
+    xml = tmp_path / "netftapi2.xml"
+    xml.write_text(
+        "<netft><cfgcpf>1000000</cfgcpf><cfgcpt>250000</cfgcpt>"
+        "<scfgfu>N</scfgfu><scfgtu>N-m</scfgtu></netft>"
+    )
+    wrench = [1.0, -2.0, 3.5, 0.1, 0.0, -0.2]
+    url = f"libfranka://{server}"
+    with FakeNetFT(counts_per_force=1e6, counts_per_torque=2.5e5, rate_hz=1000.0) as box:
+        box.set_wrench(wrench)
+        argv = ["run", "r2h", "--robot", url, "--seconds", "0.4", "--dry-run", "--json"]
+        ft = ["--ft", f"netft://{box.host}:{box.port}", "--ft-calibration", str(xml)]
+        assert main([*argv, *ft, "--out", str(tmp_path)]) == 0
+    capsys.readouterr()
+    w = np.asarray(read_trial(tmp_path / "trial.mcap").series("/giver/ft/wrench").values)
+    np.testing.assert_allclose(w[-1], wrench, atol=1e-5)  # the box's reading, not libfranka's
+    assert main([*argv, "--ft", "netft://1.2.3.4"]) != 0  # no calibration
+    assert "--ft-calibration" in capsys.readouterr().err
+    assert main(["run", "r2h", "--ft", "netft://1.2.3.4"]) != 0  # no robot
+    assert "only with --robot" in capsys.readouterr().err

@@ -415,3 +415,13 @@ def test_the_fakes_thread_is_gone_after_close():
     assert not fake.running
     assert name not in {t.name for t in threading.enumerate()}
     fake.close()  # idempotent
+
+
+def test_parse_netft_url():
+    from handoverkit.hardware.ft import NETFT_PORT, parse_netft_url
+
+    assert parse_netft_url("netft://192.168.1.1") == ("192.168.1.1", NETFT_PORT)
+    assert parse_netft_url("netft://box.lab:50000/") == ("box.lab", 50000)
+    for bad in ("udp://1.2.3.4", "netft://", "netft://h:0", "netft://h:port", "netft://a b"):
+        with pytest.raises(ConfigError):
+            parse_netft_url(bad)

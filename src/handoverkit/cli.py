@@ -8,6 +8,7 @@ become a one-line message on stderr and exit code 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -85,6 +86,15 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
         help="--robot: run the controller on the live state but write zero torque",
     )  # fmt: skip
     p.add_argument("--seconds", type=float, default=10.0, help="--robot: how long to run, s")
+    p.add_argument(
+        "--ft", default=None, metavar="netft://HOST[:PORT]",
+        help="--robot: the wrist wrench from an ATI Net F/T box (RDT over UDP) mounted in the "
+        "stiffness frame K, instead of libfranka's estimate; needs --ft-calibration",
+    )  # fmt: skip
+    p.add_argument(
+        "--ft-calibration", type=Path, default=None, metavar="FILE",
+        help="--ft: the box's netftapi2.xml (save it from http://HOST/netftapi2.xml)",
+    )  # fmt: skip
     p.set_defaults(func=_cmd_run)
 
 
@@ -262,6 +272,9 @@ def build_parser() -> argparse.ArgumentParser:
 def _cmd_run(args: argparse.Namespace) -> int:
     if args.robot is not None:
         return _run_on_robot(args)
+    for flag, value in (("--ft", args.ft), ("--ft-calibration", args.ft_calibration)):
+        if value is not None:
+            raise ConfigError(f"{flag}: only with --robot (a real wrist sensor)")
     from handoverkit.runner import RunOptions, run, summary_table
 
     overrides = {
@@ -320,11 +333,31 @@ def _run_on_robot(args: argparse.Namespace) -> int:
         object_name=args.object_name or "bottle",
         params=None if args.model is None else {"model": str(args.model)},
     )
+    if (args.ft is None) != (args.ft_calibration is None):
+        raise ConfigError("--ft and --ft-calibration: give both (the box and its calibration)")
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-    run = run_franka(
-        party, host, params=FrankaParams(dry_run=args.dry_run), duration_s=args.seconds
-    )
+    with contextlib.ExitStack() as stack:
+        wrench_source = None
+        if args.ft is not None:
+            from handoverkit.hardware.ft import (
+                NetFTSource,
+                load_netft_calibration,
+                parse_netft_url,
+            )
+
+            ft_host, ft_port = parse_netft_url(args.ft)
+            calibration = load_netft_calibration(args.ft_calibration)
+            wrench_source = stack.enter_context(
+                NetFTSource.from_calibration(ft_host, calibration, port=ft_port)
+            )
+        run = run_franka(
+            party,
+            host,
+            params=FrankaParams(dry_run=args.dry_run),
+            duration_s=args.seconds,
+            wrench_source=wrench_source,
+        )
     if args.out is not None:
         write_trial(run.trial, args.out / "trial.mcap")
         (args.out / "stats.json").write_text(json.dumps(run.stats, indent=2, sort_keys=True))

@@ -69,6 +69,7 @@ from handoverkit.errors import (
 __all__ = [
     "ATI_TYPICAL_COUNTS_PER_UNIT",
     "NETFT_PORT",
+    "NETFT_URL_SCHEME",
     "RDT_HEADER",
     "RDT_RECORD",
     "RDT_REQUEST",
@@ -87,11 +88,35 @@ __all__ = [
     "encode_rdt_request",
     "load_netft_calibration",
     "netft_calibration_from_xml",
+    "parse_netft_url",
     "wrench_from_counts",
 ]
 
 NETFT_PORT = 49152
 """The UDP port the Net F/T box listens on for RDT requests."""
+
+NETFT_URL_SCHEME = "netft://"
+"""How the command line names a box: ``netft://HOST`` or ``netft://HOST:PORT``."""
+
+
+def parse_netft_url(url: str) -> tuple[str, int]:
+    """``(host, port)`` of ``netft://HOST[:PORT]`` (the port defaults to :data:`NETFT_PORT`).
+
+    Raises:
+        ConfigError: another scheme, no host, or a port that is not 1-65535.
+    """
+    if not isinstance(url, str) or not url.startswith(NETFT_URL_SCHEME):
+        raise ConfigError(f"--ft: expected netft://HOST[:PORT], got {url!r}")
+    rest = url[len(NETFT_URL_SCHEME) :].strip("/")
+    host, _, port_text = rest.partition(":")
+    if not host or "/" in host or " " in host:
+        raise ConfigError(f"--ft: expected netft://HOST[:PORT] with a host name, got {url!r}")
+    if not port_text:
+        return host, NETFT_PORT
+    if not port_text.isdigit() or not 1 <= int(port_text) <= 65535:
+        raise ConfigError(f"--ft: expected a port 1-65535 in {url!r}, got {port_text!r}")
+    return host, int(port_text)
+
 
 RDT_HEADER = 0x1234
 """The first field of every RDT request."""

@@ -122,6 +122,33 @@ it; or, its own unloading over, it still carries 90 %: nobody took it), or
 the partner's hand leaves, it holds on again (the receiver aborted, seed 004
 eq. 18).
 
+**Mover** (``HumanParams.mover_on``; the ``mover`` profile; seed 004 II-B and
+Fig. 6-7, where "the human operator randomly moves the object to generate both
+translational and rotational disturbances" while the robot servoes onto it):
+a giver that, from the end of its reach, moves its presented pose by a smooth
+random offset, :class:`MoverSignal`: three sines per axis at 0.1-0.5 Hz, along
+and about its hand's axes, within ``mover_amplitude_m`` per axis and
+``mover_speed_mps`` in norm, ``mover_rot_amplitude_rad`` per component of the
+rotation vector and ``mover_ang_speed_rad_s`` in norm, all by construction. The
+rotation turns the object about the grasp point (where the arm's rotational
+spring acts: the orientation target is followed with 5-20 N m/rad). A clock
+(:func:`mover_clock`) eases the motion in over ``mover_ramp_in_s`` and, once the
+person feels the partner take hold (its share below 0.9, or a pull: the felt
+half of the transfer's entry, whether or not it sees the partner's hand; the
+sight alone of a hand at the object, which also starts a transfer after
+``near_hold_s``, does not stop it: that hand may not have closed), slows it to a
+halt over ``mover_ramp_out_s``; from then on the object is held still where the
+motion left it (latched, even if the transfer aborts). Target, orientation and
+their velocities are continuous: the offset starts at zero with zero velocity,
+ends with zero velocity. Everything the giver does presenting and passing runs
+about the moving pose (the pull is measured from where it means its hand to
+be), and until it feels the partner its vertical spring is two-sided about it
+(it lowers the object as well as raising it; a one-sided catch would ratchet
+it up on every downward stroke). After the release the offset fades out along
+the retract's minimum-jerk progress, so the hand ends at its start facing the
+partner (the bounds hold until the release; the retract is a reach). A receiver
+ignores these fields: a ``mover`` receiver is the nominal one.
+
 Why the giver yields instead of lowering its position target: both hands
 hold one rigid object, so a lower target would pull the object down against
 the partner (an internal force that the fingertips feel as load, which keeps
@@ -147,9 +174,24 @@ from handoverkit.human.hand import Q_WORLD_HUMAN_HAND, HumanHandParams
 from handoverkit.motion.minimum_jerk import minimum_jerk
 from handoverkit.objects import ObjectSpec
 from handoverkit.party import Command, Observation, Role
-from handoverkit.spatial import UNIT_TOL, rotate
+from handoverkit.spatial import (
+    UNIT_TOL,
+    matrix_from_quat,
+    quat_conj,
+    quat_from_axis_angle,
+    quat_mul,
+    rotate,
+)
 
-__all__ = ["HumanParams", "SimulatedHuman", "grip_force_law"]
+__all__ = [
+    "MOVER_BAND_HZ",
+    "MOVER_COMPONENTS",
+    "HumanParams",
+    "MoverSignal",
+    "SimulatedHuman",
+    "grip_force_law",
+    "mover_clock",
+]
 
 _G = 9.81
 
@@ -235,12 +277,19 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "insist_rate_N_s": (0.0, 200.0, True),
     "insist_max_N": (0.0, 50.0, True),
     "unload_s": (0.0, 10.0, False),
+    "mover_amplitude_m": (0.0, 0.15, True),
+    "mover_speed_mps": (0.0, 0.5, True),
+    "mover_rot_amplitude_rad": (0.0, math.pi / 4.0, True),
+    "mover_ang_speed_rad_s": (0.0, 2.0, True),
+    "mover_ramp_in_s": (0.0, 5.0, False),
+    "mover_ramp_out_s": (0.0, 5.0, False),
 }
 
 # Integer fields: field -> (low, high), both inclusive.
 _COUNTS: dict[str, tuple[int, int]] = {
     "abort_count": (0, 5),
     "touch_count": (0, 20),
+    "mover_seed": (0, 2**63 - 1),
 }
 
 _WITHDRAW_S = 0.5
@@ -338,6 +387,26 @@ class HumanParams:
             itself each, N (5-15).
         unload_s: a giver in the transfer gives its upward support away
             over this long, s (0.3-0.5, seed 000 II-A's 300-500 ms).
+        mover_amplitude_m: a presenting giver moves the object at most this
+            far from the presented position along each of its hand's axes, m
+            (0: it holds still, every profile but ``mover``, which draws
+            3-6 cm; see the module docstring, **Mover**).
+        mover_speed_mps: bound on the speed (the norm of the velocity) of
+            that motion, m/s (``mover``: 0.05-0.10); zero exactly when
+            ``mover_amplitude_m`` is.
+        mover_rot_amplitude_rad: bound on each component of the rotation
+            vector, in its hand's frame, that turns the presented object about
+            the grasp point, rad (``mover``: 5-15 deg); 0: no rotation.
+        mover_ang_speed_rad_s: bound on the norm of that rotation's angular
+            velocity, rad/s (``mover``: 0.2-0.4); zero exactly when
+            ``mover_rot_amplitude_rad`` is.
+        mover_ramp_in_s: the motion's clock speeds up from still to full pace
+            over this long after the reach ends, s (0.5).
+        mover_ramp_out_s: and slows to a halt over this long once the person
+            feels the partner take hold (its share below 0.9, or a pull), s (0.3).
+        mover_seed: seed of the motion's own generator (its frequencies and
+            amplitudes), drawn from the person's stream by the ``mover``
+            profile; 0 elsewhere (unused while the motion is off).
     """
 
     hand: HumanHandParams = field(default_factory=HumanHandParams)
@@ -385,6 +454,13 @@ class HumanParams:
     insist_rate_N_s: float = 10.0  # N/s
     insist_max_N: float = 10.0  # N
     unload_s: float = 0.4  # s
+    mover_amplitude_m: float = 0.0  # m, per axis of the hand
+    mover_speed_mps: float = 0.0  # m/s, norm
+    mover_rot_amplitude_rad: float = 0.0  # rad, per component of the rotation vector
+    mover_ang_speed_rad_s: float = 0.0  # rad/s, norm
+    mover_ramp_in_s: float = 0.5  # s
+    mover_ramp_out_s: float = 0.3  # s
+    mover_seed: int = 0  # -
 
     def __post_init__(self) -> None:
         if not isinstance(self.hand, HumanHandParams):
@@ -427,10 +503,161 @@ class HumanParams:
                 f"HumanParams.grasp_force_N: expected <= hand.max_grip_force_N "
                 f"({self.hand.max_grip_force_N:g} N), got {self.grasp_force_N!r}"
             )
+        for amp, speed, unit in (
+            ("mover_amplitude_m", "mover_speed_mps", "m"),
+            ("mover_rot_amplitude_rad", "mover_ang_speed_rad_s", "rad"),
+        ):
+            a, v = getattr(self, amp), getattr(self, speed)
+            if (a > 0.0) != (v > 0.0):
+                raise ConfigError(
+                    f"HumanParams.{speed}: the mover's motion needs both an amplitude and a "
+                    f"speed bound, or neither (0 and 0: off); got {amp} = {a!r} {unit} and "
+                    f"{speed} = {v!r} {unit}/s"
+                )
+
+    @property
+    def mover_on(self) -> bool:
+        """Whether a giver with these parameters moves the object while it presents it."""
+        return self.mover_amplitude_m > 0.0 or self.mover_rot_amplitude_rad > 0.0
 
 
 _Vec3 = tuple[float, float, float]
 _ZERO3: _Vec3 = (0.0, 0.0, 0.0)
+
+
+# -- the mover's motion ---------------------------------------------------------------
+
+MOVER_COMPONENTS = 3
+"""Sinusoids per axis of the mover's motion: with incommensurate frequencies the sum
+looks random to a tracker and still has bounds known in closed form."""
+
+MOVER_BAND_HZ = (0.1, 0.5)
+"""The band the mover's frequencies are drawn from, Hz: an unhurried repositioning,
+not a tremor (assumed: seed 004 gives no numbers; its EKF models the object's
+velocity as piecewise constant, eq. 9, which a slow motion keeps true)."""
+
+
+def _ramp_integral(x: float) -> float:
+    """``int_0^x`` of the minimum-jerk ramp :func:`_smooth`, for ``x`` in [0, 1]."""
+    x2 = x * x
+    return x2 * x2 * (2.5 + x * (-3.0 + x))
+
+
+def mover_clock(
+    t_s: float, t_stop_s: float | None, *, ramp_in_s: float, ramp_out_s: float
+) -> tuple[float, float]:
+    """The mover's motion clock ``phi`` and its rate ``dphi/dt`` (closed form).
+
+    The motion is a fixed signal of ``phi`` (:class:`MoverSignal`); the clock
+    starts it and stops it. Its rate rises from 0 to 1 over ``ramp_in_s`` (a
+    minimum-jerk ramp), stays 1, and once the person feels the partner take
+    hold at ``t_stop_s`` falls from its value then to 0 over ``ramp_out_s``:
+    the motion's speed is the rate times the signal's, so it never exceeds the
+    signal's bound, it starts and ends with zero velocity, and it ends where
+    the clock stops (the object held still, not put back).
+
+    Args:
+        t_s: time since the person began presenting, s (the clock is 0 before).
+        t_stop_s: time since then at which it felt the partner take hold, s;
+            ``None``: not yet.
+        ramp_in_s: the rate's rise time, s (> 0).
+        ramp_out_s: the rate's fall time, s (> 0).
+
+    Returns:
+        ``(phi, rate)``: the clock, s, and its rate, 0-1.
+    """
+
+    def running(u: float) -> tuple[float, float]:
+        if u <= 0.0:
+            return 0.0, 0.0
+        if u >= ramp_in_s:
+            return 0.5 * ramp_in_s + (u - ramp_in_s), 1.0
+        x = u / ramp_in_s
+        return ramp_in_s * _ramp_integral(x), _smooth(x)
+
+    if t_stop_s is None or t_s <= t_stop_s:
+        return running(t_s)
+    phi_stop, rate_stop = running(t_stop_s)
+    x = (t_s - t_stop_s) / ramp_out_s
+    if x >= 1.0:
+        return phi_stop + 0.5 * rate_stop * ramp_out_s, 0.0
+    phi = phi_stop + rate_stop * ramp_out_s * (x - _ramp_integral(x))
+    return phi, rate_stop * (1.0 - _smooth(x))
+
+
+@dataclass(frozen=True, eq=False)
+class MoverSignal:
+    """The mover's random motion of the presented pose as a function of its clock.
+
+    Six axes: translation along the hand's ``x, y, z`` (up, closing axis,
+    toward the partner for the default hand), then the rotation vector's
+    components about them; each a sum of :data:`MOVER_COMPONENTS` sines
+    ``a_k sin(omega_k phi)``, zero at ``phi = 0``. Bounds by construction:
+    ``|x_i| <= sum |a_k|`` and ``|dx_i/dphi| <= sum |a_k| omega_k``, each scaled
+    to at most the amplitude bound and to the speed bound over ``sqrt 3`` (so
+    the norm of the three rates stays within it); the rotation's angular
+    velocity is ``J_l(theta) dtheta/dt``, whose norm is at most that of
+    ``dtheta/dt`` (the left Jacobian of SO(3) has singular values 1 and
+    ``|2 sin(|theta|/2)| / |theta| <= 1``).
+
+    Attributes:
+        omega_rad_s: angular frequencies ``(6, K)``, rad/s (clock seconds).
+        amplitude: signed amplitudes ``(6, K)``, m (rows 0-2) and rad (rows 3-5).
+    """
+
+    omega_rad_s: np.ndarray
+    amplitude: np.ndarray
+
+    @classmethod
+    def from_params(cls, params: HumanParams) -> MoverSignal:
+        """Draw the signal from ``params.mover_seed`` and scale it to the params' bounds.
+
+        Frequencies uniform in :data:`MOVER_BAND_HZ`, amplitudes' magnitudes
+        uniform in 0.5-1 (no component negligible) with random signs, then
+        each axis scaled by ``min(A / sum|w|, (V / sqrt 3) / sum |w| omega)``.
+        """
+        rng = np.random.default_rng(params.mover_seed)
+        shape = (6, MOVER_COMPONENTS)
+        lo, hi = MOVER_BAND_HZ
+        omega = 2.0 * math.pi * rng.uniform(lo, hi, shape)
+        w = rng.uniform(0.5, 1.0, shape) * (2.0 * rng.integers(0, 2, shape) - 1.0)
+        bounds = np.repeat(
+            [
+                (params.mover_amplitude_m, params.mover_speed_mps),
+                (params.mover_rot_amplitude_rad, params.mover_ang_speed_rad_s),
+            ],
+            3,
+            axis=0,
+        )
+        a_sum = np.abs(w).sum(axis=1)
+        v_sum = (np.abs(w) * omega).sum(axis=1)
+        scale = np.minimum(bounds[:, 0] / a_sum, bounds[:, 1] / math.sqrt(3.0) / v_sum)
+        return cls(omega_rad_s=omega, amplitude=w * scale[:, None])
+
+    def at(self, phi: float) -> tuple[np.ndarray, np.ndarray]:
+        """The six axes and their derivatives with respect to the clock at ``phi``.
+
+        Returns:
+            ``(x, dx_dphi)``, each ``(6,)``: m and rad, m/s and rad/s per unit rate.
+        """
+        arg = self.omega_rad_s * phi
+        x = (self.amplitude * np.sin(arg)).sum(axis=1)
+        dx = (self.amplitude * self.omega_rad_s * np.cos(arg)).sum(axis=1)
+        return x, dx
+
+
+def _left_jacobian_times(theta: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``J_l(theta) v``: the world angular velocity of ``exp(theta)`` moving at ``v``."""
+    a = float(np.linalg.norm(theta))
+    if a < 1e-6:
+        c1, c2 = 0.5, 1.0 / 6.0
+    else:
+        c1 = (1.0 - math.cos(a)) / (a * a)
+        c2 = (a - math.sin(a)) / (a * a * a)
+    tv = np.cross(theta, v)
+    return v + c1 * tv + c2 * np.cross(theta, tv)
+
+
 _F64 = np.dtype(np.float64)
 
 
@@ -523,6 +750,11 @@ class SimulatedHuman:
         self._u_front = _vec3(front / n)  # horizontal direction toward the partner
         self._u_close = _vec3(rotate(self._q_hand, np.array([0.0, 1.0, 0.0])))  # closing axis
         self._u_up = _vec3(rotate(self._q_hand, np.array([1.0, 0.0, 0.0])))  # the hand's up
+        # The mover's motion: a giver's only (a receiver with these params is nominal).
+        self._mover = (
+            MoverSignal.from_params(params) if self.role is Role.GIVER and params.mover_on else None
+        )
+        self._R_hand = matrix_from_quat(self._q_hand)  # the hand's axes, world from hand
         self._reset_state(params.p_world_start, 0.0)
 
     # -- state ---------------------------------------------------------------
@@ -559,6 +791,12 @@ class SimulatedHuman:
         self._t_opened: float | None = None
         self._touches_left = self.params.touch_count
         self._touch_plan: list[tuple[_Vec3, _Vec3, float]] = []
+        self._mover_t0: float | None = None  # when a mover began presenting (its clock's 0)
+        self._mover_t_stop: float | None = None  # when it felt the partner take hold
+        self._mover_p: _Vec3 = _ZERO3  # this tick's offset of the presented position, m
+        self._mover_rate = 0.0  # its clock's rate, 0-1 (1: full pace; 0: still)
+        self._q_target = self._q_hand  # the orientation sent (the mover turns it)
+        self._w_target: _Vec3 = _ZERO3  # and its angular velocity, rad/s
 
     def reset(self, obs: Observation) -> None:
         """Start a trial: hold the hand where it is (giver: holding the object)."""
@@ -659,6 +897,43 @@ class SimulatedHuman:
         self._move_T = duration_s
         self._t_phase = t
 
+    def _mover_offset(
+        self, t: float, *, fade: float = 1.0, dfade: float = 0.0
+    ) -> tuple[_Vec3, _Vec3]:
+        """The mover's offset of its presented pose at ``t``, faded by ``fade``.
+
+        Sets the orientation target (the hand's usual one turned by the rotation
+        vector, in the hand's frame, about the grasp point) and its angular
+        velocity ``R_hand J_l(theta) dtheta/dt``.
+
+        Args:
+            t: now, s.
+            fade: factor on the offset (1 while presenting; it falls to 0 over the
+                retract); ``dfade`` its rate, 1/s.
+
+        Returns:
+            The position offset and its velocity, world frame, m and m/s.
+        """
+        assert self._mover is not None and self._mover_t0 is not None
+        pr = self.params
+        t0, t_stop = self._mover_t0, self._mover_t_stop
+        phi, rate = mover_clock(
+            t - t0,
+            None if t_stop is None else t_stop - t0,
+            ramp_in_s=pr.mover_ramp_in_s,
+            ramp_out_s=pr.mover_ramp_out_s,
+        )
+        self._mover_rate = rate
+        x, dx = self._mover.at(phi)
+        x_f = fade * x
+        v_f = (fade * rate) * dx + dfade * x
+        R = self._R_hand
+        theta = x_f[3:]
+        self._q_target = quat_mul(self._q_hand, quat_from_axis_angle(theta))
+        self._w_target = _vec3(R @ _left_jacobian_times(theta, v_f[3:]))
+        self._mover_p = _vec3(R @ x_f[:3])
+        return self._mover_p, _vec3(R @ v_f[:3])
+
     # -- the tick ----------------------------------------------------------------
 
     def step(self, obs: Observation) -> Command:
@@ -686,12 +961,18 @@ class SimulatedHuman:
         self._p_cmd = p_t
         # A presenting giver judges a pull by how far its hand was drawn from where
         # it presented the object (its arm yields sideways, its intention does not).
+        # A mover intends its hand where its motion has taken the presented position.
         presenting = not self._is_receiver and self.phase in ("present", "transfer")
-        self._p_pull_ref = self._p_present if presenting else p_t
-        return Command(
+        if presenting and self._mover_t0 is not None:
+            r, m = self._p_present, self._mover_p
+            self._p_pull_ref = (r[0] + m[0], r[1] + m[1], r[2] + m[2])
+        else:
+            self._p_pull_ref = self._p_present if presenting else p_t
+        w_t = self._w_target
+        command = Command(
             p_world_target=np.array(p_t),
-            q_world_target=self._q_hand,
-            twist_target=np.array((v_t[0], v_t[1], v_t[2], 0.0, 0.0, 0.0)),
+            q_world_target=self._q_target,
+            twist_target=np.array((v_t[0], v_t[1], v_t[2], w_t[0], w_t[1], w_t[2])),
             stiffness=self._stiffness,
             wrench_ff=np.array((0.0, 0.0, ff_z, 0.0, 0.0, 0.0)),
             grip_force_N=grip,
@@ -705,6 +986,9 @@ class SimulatedHuman:
                 "effort_N": self._effort,
             },
         )
+        if self._mover is not None:
+            command.signals["mover_rate"] = self._mover_rate
+        return command
 
     def _moving(self, t: float) -> tuple[_Vec3, _Vec3, float]:
         """The current minimum-jerk move at ``t``: position, velocity, progress (unclipped).
@@ -942,6 +1226,8 @@ class SimulatedHuman:
             self._p_hold = self._goal
             self._p_present = self._goal
             self._enter("present", t)
+            if self._mover is not None:
+                self._mover_t0 = t  # the motion's clock starts (from still: no jump)
         if self.phase in ("present", "transfer"):
             near = self._partner_near(obs, p_now)
             pulled = self._pull >= pr.pull_release_N
@@ -964,6 +1250,19 @@ class SimulatedHuman:
             else:
                 self._t_near = None
             seen_holding = self._t_near is not None and t - self._t_near >= pr.near_hold_s
+            if self._mover_t0 is not None and self._mover_t_stop is None:
+                # A mover stops once it *feels* the partner take hold: the felt half of
+                # the transfer's entry, a share below 0.9 or a pull. Seeing the hand
+                # there is not enough (it may not have closed yet), nor needed (a hold
+                # is felt where it is not seen). Latched, whatever comes after.
+                if share < 0.9 or pulled:
+                    self._mover_t_stop = t
+                else:
+                    # Nor does it hand the object over on sight while it moves it: that
+                    # entry is for a partner at a still object whose load is lost in
+                    # the noise; a mover that gave its support away mid-motion would
+                    # sag, re-lift, and feel its own bounce as a hold.
+                    seen_holding = False
             if self.phase == "present" and near and (share < 0.9 or pulled or seen_holding):
                 self._enter("transfer", t)
                 self._ff_transfer = ff_hold
@@ -981,16 +1280,29 @@ class SimulatedHuman:
             # In the transfer the upward feed-forward follows the felt load down and
             # never back up, and sideways the hold relaxes toward the hand (time
             # constant 2 yield_s) so the two arms do not squeeze the object...
-            z = p_now[2]
+            # A mover runs all of this about its moving presented pose: positions
+            # relative to the offset m, the offset added back to the target. While it
+            # moves, before it feels the partner, its vertical spring is two-sided
+            # (it lowers the object as well as raising it; a catch height that rose
+            # with every downward step of its own would ratchet the object up).
+            mover = self._mover_t0 is not None
+            if mover:
+                m, dm = self._mover_offset(t)
+                p_rel = [p_now[0] - m[0], p_now[1] - m[1], p_now[2] - m[2]]
+            else:
+                m, dm = _ZERO3, _ZERO3
+                p_rel = p_now
+            two_sided = mover and self._mover_t_stop is None
+            z = p_rel[2]
             h0, h1, h2 = self._p_hold
-            if z > h2:
+            if z > h2 and not two_sided:
                 h2 = z
             ff = ff_hold
             s_lost = 0.0
             if self.phase == "transfer":
                 a = min(max(0.5 * dt / pr.yield_s, 0.0), 1.0)
-                h0 += a * (p_now[0] - h0)
-                h1 += a * (p_now[1] - h1)
+                h0 += a * (p_rel[0] - h0)
+                h1 += a * (p_rel[1] - h1)
                 # ... and the catch height follows the hand down, slowly (4 yield_s),
                 # so the giver never props the object above where the partner holds it.
                 h2 += 0.25 * a * (z - h2)
@@ -1008,12 +1320,15 @@ class SimulatedHuman:
                 s_lost = min(max(1.0 - share, 0.0), 1.0)
             self._p_hold = (h0, h1, h2)
             z_catch = h2 - pr.lower_m * s_lost
-            if z >= z_catch:
+            if z >= z_catch and not two_sided:
                 p_t = (h0, h1, z)
-                v_t = (0.0, 0.0, float(obs.twist_world_ee[2]))
+                v_t = (0.0, 0.0, float(obs.twist_world_ee[2]) - dm[2])
             else:
                 p_t = (h0, h1, z_catch)
                 v_t = _ZERO3
+            if mover:  # back to the world: the moving presented pose
+                p_t = (p_t[0] + m[0], p_t[1] + m[1], p_t[2] + m[2])
+                v_t = (v_t[0] + dm[0], v_t[1] + dm[1], v_t[2] + dm[2])
             if self.phase == "present":
                 grip = self._grip(max(self._shear, W))
             else:
@@ -1024,13 +1339,19 @@ class SimulatedHuman:
                 self._t_safe = None
             if self._t_safe is None or t - self._t_safe < pr.safety_grip_s:
                 return p_t, v_t, ff, grip
-            self._p_hold = p_t
+            # Held where it is (a mover: relative to its offset, which may still be
+            # slowing down).
+            self._p_hold = (p_t[0] - m[0], p_t[1] - m[1], p_t[2] - m[2]) if mover else p_t
             self._enter("release", t)
         if self.phase == "release":
             w = obs.gripper_width_m
             opened = math.isfinite(w) and w >= self.obj.grip_width_m + 0.02
             if not opened and t - self._t_phase < 0.4:
-                return self._p_hold, _ZERO3, 0.0, 0.0
+                if self._mover_t0 is None:
+                    return self._p_hold, _ZERO3, 0.0, 0.0
+                m, dm = self._mover_offset(t)
+                h = self._p_hold
+                return (h[0] + m[0], h[1] + m[1], h[2] + m[2]), dm, 0.0, 0.0
             self._p_cmd = self._p_hold
             self._enter("retract", t)
             self._start_move(pr.p_world_start, pr.retract_duration_s, t)
@@ -1038,6 +1359,16 @@ class SimulatedHuman:
             p_t, v_t, tau = self._moving(t)
             if tau >= 1.0 and self.phase == "retract":
                 self.phase = "done"
+            if self._mover_t0 is not None:
+                # A mover's offset (and turn) fades out along the retract's own
+                # minimum-jerk progress: it ends at its start, facing the partner.
+                x = 0.0 if tau <= 0.0 else (1.0 if tau >= 1.0 else tau)
+                T = self._move_T
+                m, dm = self._mover_offset(
+                    t, fade=1.0 - _smooth(x), dfade=-30.0 * x * x * (1.0 - x) ** 2 / T
+                )
+                p_t = (p_t[0] + m[0], p_t[1] + m[1], p_t[2] + m[2])
+                v_t = (v_t[0] + dm[0], v_t[1] + dm[1], v_t[2] + dm[2])
             return p_t, v_t, 0.0, 0.0
         raise AssertionError(f"unknown giver phase {self.phase!r}")  # pragma: no cover
 
@@ -1049,8 +1380,15 @@ class SimulatedHuman:
         p = _floats(tp.p_world)
         if not (_finite(p) and _finite(_floats(tp.q_world))):
             return False
-        # The giver holds the object: its other grasp point follows from its own hand.
+        # The giver holds the object: its other grasp point follows from its own hand
+        # (a mover's turned with the hand from its usual orientation, as it feels it).
         d = self._to_other
+        if self._mover_t0 is not None:
+            q = _floats(obs.q_world_ee)
+            n = math.sqrt(sum(v * v for v in q)) if len(q) == 4 and _finite(q) else 0.0
+            if abs(n - 1.0) < 1e-3:  # else (a bad sample) as if it held it usually
+                turn = quat_mul(np.array(q) / n, quat_conj(self._q_hand))
+                d = _vec3(rotate(turn, np.array(d)))
         other = (p_now[0] + d[0], p_now[1] + d[1], p_now[2] + d[2])
         return _dist(p, other) <= self.params.partner_near_m
 

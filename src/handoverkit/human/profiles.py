@@ -67,6 +67,30 @@ profile: parameter                range                   source
 ``toucher``: presses past surface 0.5-1.5 cm              2-9 N at 200-600 N/m
 ================================  ======================  ==============================
 
+The ``mover`` changes the giver only (a receiver drawn from it is the nominal
+person: its mover fields are drawn, and ignored). Seed 004 II-B and Fig. 6-7:
+while the robot servoes onto the object, "the human operator randomly moves
+the object to generate both translational and rotational disturbances"; the
+paper gives no numbers (Fig. 6-7's velocity axes are not in its text), so
+these are assumptions for a person presenting an object, not measurements:
+
+================================  ======================  ==============================
+profile: parameter                range                   source
+================================  ======================  ==============================
+``mover``: moves, per hand axis   at most 3-6 cm          assumed: a few cm, inside the
+                                                          giver's 6 cm "partner near"
+``mover``: speed (norm)           at most 0.05-0.10 m/s   assumed: unhurried, a tenth of
+                                                          a reach's peak speed
+``mover``: turns, per hand axis   at most 5-15 deg        assumed: an easy wrist turn
+``mover``: angular speed (norm)   at most 0.2-0.4 rad/s   assumed, like the speed
+``mover``: ramps in / out         0.5 s / 0.3 s           assumed: it eases into the
+                                                          motion; it stops within a
+                                                          reaction time of feeling the
+                                                          partner take hold
+``mover``: frequencies            0.1-0.5 Hz, 3 per axis  slow: seed 004 eq. 9 assumes
+                                                          a piecewise-constant velocity
+================================  ======================  ==============================
+
 Robustness partners, outside the nominal ranges on purpose (issue 8 asks
 that the robot as giver never drops the object and as receiver never ends in
 a tug of war against them; each draws the nominal person, then):
@@ -91,6 +115,7 @@ The shorter sharing and waiting than in seed 004 keep a whole ``abort`` trial
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -110,6 +135,7 @@ __all__ = [
     "sample_hasty",
     "sample_human",
     "sample_late",
+    "sample_mover",
     "sample_nominal",
     "sample_toucher",
 ]
@@ -340,6 +366,35 @@ def sample_firm(rng: np.random.Generator, role: Role) -> HumanParams:
     )
 
 
+def sample_mover(rng: np.random.Generator, role: Role) -> HumanParams:
+    """The ``mover`` person (seed 004 II-B, Fig. 6-7): moves the object while presenting it.
+
+    As giver, from the end of its reach it moves the presented object
+    randomly (:class:`~handoverkit.human.behaviour.MoverSignal`): at most
+    3-6 cm along each of its hand's axes at a speed of at most 0.05-0.10 m/s,
+    turning it about the grasp point by at most 5-15 deg about each axis at
+    at most 0.2-0.4 rad/s, easing in over 0.5 s; once it feels the partner
+    take hold (its share of the load below 0.9, or a pull) it slows to a halt
+    over 0.3 s and holds still, and it does not hand the object over on sight
+    alone while it moves it. The motion's own generator is seeded by a number
+    drawn here, after every other draw. As receiver it is the nominal person
+    (the fields are drawn the same way for both roles, as every profile's
+    are, and a receiver ignores them).
+    """
+    p = sample_nominal(rng, role)
+    u = rng.uniform
+    return dataclasses.replace(
+        p,
+        mover_amplitude_m=u(0.03, 0.06),
+        mover_speed_mps=u(0.05, 0.10),
+        mover_rot_amplitude_rad=math.radians(u(5.0, 15.0)),
+        mover_ang_speed_rad_s=u(0.2, 0.4),
+        mover_ramp_in_s=0.5,
+        mover_ramp_out_s=0.3,
+        mover_seed=int(rng.integers(0, 2**63 - 1)),
+    )
+
+
 register_profile(
     "late",
     sample_late,
@@ -369,4 +424,11 @@ register_profile(
     "toucher",
     sample_toucher,
     description="a receiver that pokes and brushes the object before it grasps (seed 004 Fig. 9)",
+)
+
+register_profile(
+    "mover",
+    sample_mover,
+    description="a giver that moves the object randomly while presenting it and holds "
+    "still once the partner takes hold (seed 004 II-B, Fig. 6)",
 )

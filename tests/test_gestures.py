@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from handoverkit.errors import ConfigError, MissingFileError, NotAvailableError
-from handoverkit.party import Observation, TrackedPose
+from handoverkit.party import CameraFrame, Observation, TrackedPose
 from handoverkit.perception.cues import CueKind, CueSource
 from handoverkit.perception.gestures import (
     DEFAULT_SIGNS,
@@ -37,8 +37,21 @@ def _obs(t_s, hand=None, image=None, p_ee=P_TCP, q_ee=Q_TCP_FORWARD_X):
         q_world_ee=np.asarray(q_ee, dtype=float),
         twist_world_ee=np.zeros(6),
         partner=partner,
-        image=image,
+        camera=None if image is None else _frame(t_s, image),
     )
+
+
+_FRAMES: dict[int, CameraFrame] = {}
+
+
+def _frame(t_s, image):
+    """One frame per image object: the same image at 1 kHz ticks is the same frame."""
+    if id(image) not in _FRAMES:  # the dict keeps the image alive, so its id stays unique
+        h, w = image.shape[:2]
+        _FRAMES[id(image)] = CameraFrame(
+            t_s, image, np.zeros((h, w), np.float32), np.zeros(3), Q_ID
+        )
+    return _FRAMES[id(image)]
 
 
 # --------------------------------------------------------------------------- GestureMap

@@ -201,7 +201,7 @@ def test_controller_sees_no_ground_truth():
     """A robot Observation carries sensor data only: no object pose, no contact wrench."""
     world = _world(ScenarioConfig(scenario="r2h"))
     obs = world.scene.bodies["robot"].observe(0.0, ())
-    assert obs.object is None and obs.image is None
+    assert obs.object is None and obs.camera is None
     names = {f.name for f in dataclasses.fields(Observation)}
     assert not any("truth" in n for n in names)
 

@@ -63,6 +63,38 @@ class TrackedPose:
     q_world: np.ndarray
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class CameraFrame:
+    """One frame of a robot's eye-in-hand RGB-D camera (seed 004 II-B: a RealSense D435i).
+
+    A frame reaches the observation one camera period after it was captured
+    (a real camera's exposure, readout and transfer); ``stamp_s`` is the
+    capture instant. The camera's pose at capture comes from the robot's own
+    kinematics at that instant and its hand-eye calibration (what a ROS tf
+    lookup at the image stamp gives), never from the simulator. The intrinsics
+    are the controller's calibration
+    (:class:`~handoverkit.perception.gestures.EyeInHandCamera`).
+
+    Attributes:
+        stamp_s: capture time, s.
+        rgb: colour image ``(h, w, 3)`` uint8, RGB.
+        depth_m: depth along the optical axis aligned to ``rgb``, ``(h, w)``
+            float32, m; 0 where the sensor has no depth.
+        p_world_cam: camera origin at capture, ``(3,)``, m.
+        q_world_cam: camera orientation at capture ``(w, x, y, z)``, OpenCV
+            axes (``z`` forward, ``x`` right, ``y`` down), ``(4,)``.
+
+    The arrays are shared by every observation until the next frame: do not
+    write them. A new frame is a new object (``frame is not last_frame``).
+    """
+
+    stamp_s: float
+    rgb: np.ndarray
+    depth_m: np.ndarray
+    p_world_cam: np.ndarray
+    q_world_cam: np.ndarray
+
+
 @dataclass(slots=True)
 class Observation:
     """What one party senses at one control tick.
@@ -108,7 +140,9 @@ class Observation:
         object: latest seen pose of the object (a marker or a vision
             system, with its own rate and latency), or ``None`` for parties
             without one. Never the simulator's ground truth of this tick.
-        image: latest camera frame ``(h, w, 3)`` uint8, or ``None``.
+        camera: latest frame of the robot's eye-in-hand camera
+            (:class:`CameraFrame`), or ``None`` without a camera and before the
+            first frame arrives.
         cues: cue events that arrived this tick (e.g. ``"gesture:give"``).
     """
 
@@ -126,7 +160,7 @@ class Observation:
     touch_force_world_N: np.ndarray | None = None
     partner: TrackedPose | None = None
     object: TrackedPose | None = None
-    image: np.ndarray | None = None
+    camera: CameraFrame | None = None
     cues: tuple[str, ...] = ()
 
 

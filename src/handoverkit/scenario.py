@@ -31,6 +31,12 @@ picks it up from there (every hand starts open); in h2r the person still
 starts with it in hand and the robot places it on the shelf after the
 handover. The robot's :class:`~handoverkit.controllers.ControllerContext`
 then carries ``shelf_tcp``.
+
+``vision = true`` (r2h and h2r only; seed 004 II-B) gives the robot the
+eye-in-hand RGB-D camera :data:`DEFAULT_EYE_IN_HAND`: its frames arrive in
+``Observation.camera`` at the rate, latency and noise of ``sensors.camera``
+(60 Hz, one period). Rendering them needs an OpenGL context
+(``MUJOCO_GL=egl`` on a headless machine).
 """
 
 from __future__ import annotations
@@ -48,15 +54,19 @@ from handoverkit.hands import HANDS, get_hand
 from handoverkit.human.behaviour import HumanParams
 from handoverkit.objects import ObjectSpec
 from handoverkit.party import Role
+from handoverkit.perception.gestures import EyeInHandCamera
+from handoverkit.perception.homography import CameraIntrinsics
 from handoverkit.sim.scene import HumanBodySpec, RobotBodySpec, SceneSpec, ShelfSpec
 from handoverkit.sim.sensors import SensorsConfig
 from handoverkit.sim.world import TrialTiming
 
 __all__ = [
+    "DEFAULT_EYE_IN_HAND",
     "PAIRINGS",
     "Q_WORLD_ROBOT_HAND",
     "SCENARIOS",
     "SHELF_SCENARIOS",
+    "VISION_SCENARIOS",
     "DualArmConfig",
     "Pairing",
     "RobotConfig",
@@ -133,6 +143,21 @@ SCENARIOS: dict[str, str] = {name: p.description for name, p in PAIRINGS.items()
 
 SHELF_SCENARIOS = ("r2h", "h2r")
 """The pairings that may have a shelf: the robot picks from it (r2h) or places on it (h2r)."""
+
+VISION_SCENARIOS = ("r2h", "h2r")
+"""The pairings whose robot may have the eye-in-hand camera (``vision``)."""
+
+DEFAULT_EYE_IN_HAND = EyeInHandCamera(
+    p_tcp_cam=np.array([-0.08, 0.0, -0.16]),
+    q_tcp_cam=np.array([0.70710678, 0.0, 0.0, -0.70710678]),
+    intrinsics=CameraIntrinsics.d435i_320x240(),
+)
+"""The robot's eye-in-hand camera with ``vision`` (seed 004 II-B, Fig. 1: a RealSense
+D435i on the gripper; the seed gives no mounting, so this one is chosen): 8 cm
+above (TCP ``-x``) and 16 cm behind (TCP ``-z``) the TCP, its optical axis along
+the approach axis, image right along TCP ``-y`` and image down along TCP ``+x``
+(world down with the r2h / h2r hand orientation :data:`Q_WORLD_ROBOT_HAND`);
+D435i-like 320x240 intrinsics (an assumption, not a calibration)."""
 
 # The robot base that ShelfSpec's default geometry is placed for.
 _DEFAULT_BASE_POS = (0.0, 0.0, 0.45)
@@ -274,6 +299,9 @@ class ScenarioConfig:
         shelf: a shelf beside the robot (r2h: the object starts on it and the
             robot picks it up; h2r: the robot places it there after the
             handover); only for r2h and h2r. See the module docstring.
+        vision: give the robot the eye-in-hand RGB-D camera
+            :data:`DEFAULT_EYE_IN_HAND` (r2h and h2r only; needs an OpenGL
+            context); its timing and noise are ``sensors.camera``.
         object_mass_scale: the simulated object weighs this many times what
             every party is told (the controllers' ``ControllerContext.object``
             and the simulated person keep the named object's numbers): a
@@ -299,6 +327,7 @@ class ScenarioConfig:
     human: dict[str, Any] = field(default_factory=dict)
     objects: dict[str, Any] = field(default_factory=dict)
     shelf: bool = False
+    vision: bool = False
     object_mass_scale: float = 1.0
     object_friction_scale: float = 1.0
 
@@ -313,6 +342,13 @@ class ScenarioConfig:
             raise ConfigError(
                 f"shelf: only the scenarios {list(SHELF_SCENARIOS)} have a shelf (the robot "
                 f"picks the object from it or places it there), got scenario {self.scenario!r}"
+            )
+        if not isinstance(self.vision, bool):
+            raise ConfigError(f"vision: expected true or false, got {self.vision!r}")
+        if self.vision and self.scenario not in VISION_SCENARIOS:
+            raise ConfigError(
+                f"vision: only the scenarios {list(VISION_SCENARIOS)} have a robot with an "
+                f"eye-in-hand camera, got scenario {self.scenario!r}"
             )
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ConfigError(f"seed: expected a non-negative integer, got {self.seed!r}")
@@ -374,7 +410,10 @@ class ScenarioConfig:
         bodies: list[RobotBodySpec | HumanBodySpec] = []
         for name, kind in self.pairing.bodies:
             if kind == "robot":
-                bodies.append(self.robot_config(name).body(name))
+                robot = self.robot_config(name).body(name)
+                if self.vision:
+                    robot = dataclasses.replace(robot, camera=DEFAULT_EYE_IN_HAND)
+                bodies.append(robot)
             else:
                 h = humans[name]
                 bodies.append(HumanBodySpec(name, h.hand, h.p_world_start, h.q_world_hand))

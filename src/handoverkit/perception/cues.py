@@ -12,7 +12,7 @@ camera: it gives its cue when the trial's ``"go"`` event arrives in the
 observation (plus an optional recognition delay) and locates it at the
 partner's hand as the tracker last delivered it. The camera-based source of
 the visual-cue side implements the same protocol from
-:attr:`Observation.image <handoverkit.party.Observation.image>`.
+:attr:`Observation.camera <handoverkit.party.Observation.camera>`.
 """
 
 from __future__ import annotations

@@ -44,7 +44,7 @@ from typing import Any, Protocol, SupportsFloat, TypeGuard
 import numpy as np
 
 from handoverkit.errors import ConfigError, FileFormatError, MissingFileError, NotAvailableError
-from handoverkit.party import Observation
+from handoverkit.party import CameraFrame, Observation
 from handoverkit.perception.cues import Cue, CueKind
 from handoverkit.perception.homography import CameraIntrinsics
 from handoverkit.spatial import check_unit_quat, quat_conj, quat_mul, rotate
@@ -421,7 +421,7 @@ def _top_category(categories: Any) -> tuple[str, float] | None:
 class MediaPipeGestureSource:
     """Hand-sign cues from a MediaPipe Gesture Recognizer on the camera frames (seed 004 III).
 
-    Each *new* frame (``obs.image`` not the same object as the last one seen;
+    Each *new* frame (``obs.camera`` not the same object as the last one seen;
     the camera runs at 30-60 Hz against a 1 kHz loop, so most ticks repeat a
     frame) is passed once to ``recognizer.recognize``. For every hand in
     ``result.gestures`` the top category is taken if its score is at least
@@ -550,7 +550,7 @@ class MediaPipeGestureSource:
     def reset(self) -> None:
         """Forget the cue given, the debounce count, the last frame and the counters."""
         self._given = False
-        self._last_image: np.ndarray | None = None
+        self._last_frame: CameraFrame | None = None
         self._streak_sign: str | None = None
         self._streak = 0
         self.n_frames = 0
@@ -583,10 +583,11 @@ class MediaPipeGestureSource:
 
     def update(self, obs: Observation) -> Cue | None:
         """Process a new frame; return the cue on the frame that completes the debounce."""
-        image = obs.image
-        if self._given or image is None or image is self._last_image:
+        frame = obs.camera
+        if self._given or frame is None or frame is self._last_frame:
             return None
-        self._last_image = image
+        self._last_frame = frame
+        image = frame.rgb
         self.n_frames += 1
         try:
             result = self.recognizer.recognize(image)

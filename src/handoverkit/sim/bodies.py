@@ -24,6 +24,7 @@ robot         wrist F/T (sensor frame, raw)          ``ft``: 1 kHz, 1 ms
 robot         finger pads: normal, tangential force  ``finger``: 500 Hz, 2 ms
 robot         tactile fingertips: 6-D pad wrench     ``tactile``: 500 Hz, 2 ms
 robot         tracker of the partner's hand          ``tracker``: 120 Hz, 10 ms
+robot         eye-in-hand RGB-D camera (optional)    ``camera``: 60 Hz, 1/60 s
 person        fingertips: normal, tangential force   ``touch``: 500 Hz, 60 ms
 person        fingertips: net force, world frame     ``touch``: 500 Hz, 60 ms
 person        sight of the partner's hand            ``vision``: 60 Hz, 100 ms
@@ -38,6 +39,19 @@ tactile fingertips (seed 004 II-A, SUNTouch) deliver
 ``/<role>/finger/wrench`` (``6 n_fingers`` columns, finger after finger); their
 noise is drawn from a child of the trial's generator (``Generator.spawn``),
 so they leave the other sensors' streams as they were.
+
+A robot with an eye-in-hand camera (seed 004 II-B; ``camera`` given) captures
+a frame at ``t0 + k / rate_hz`` from its sensors' reset (the first tick at or
+after each instant): it asks its renderer (attached by the world,
+:class:`~handoverkit.sim.camera.CameraRenderer`) for a render of that tick's
+joint positions and keeps the camera pose its own kinematics give then (the
+TCP pose composed with the mounting). The frame arrives in
+:attr:`~handoverkit.party.Observation.camera` from the first tick at or after
+``stamp + delivery_delay_s`` (:class:`~handoverkit.sim.sensors.CameraStream`),
+and its capture stamp is recorded on the sparse ``/<role>/camera/stamp`` at
+the tick it arrives. Its noise seeds come from a child of the tactile
+fingertips' stream, so every other stream, this body's and the next
+bodies', stays as it was with or without a camera.
 
 A robot's gripper accepts a new grip-force command at
 ``GripperParams.command_rate_hz`` (50 Hz, the WSG-50 of seed 004 IV): the
@@ -59,12 +73,15 @@ import numpy as np
 
 from handoverkit.control.gripper import GripperController
 from handoverkit.control.impedance import ImpedanceController
+from handoverkit.errors import ConfigError
 from handoverkit.hands import HandParams
 from handoverkit.human.hand import HumanHandParams
-from handoverkit.party import Command, Observation, TrackedPose
+from handoverkit.party import CameraFrame, Command, Observation, TrackedPose
+from handoverkit.perception.gestures import EyeInHandCamera
 from handoverkit.sim.arm import Arm, ArmState
 from handoverkit.sim.human_hand import HumanHand
-from handoverkit.sim.sensors import SampledSensor, SensorParams, SensorsConfig
+from handoverkit.sim.sensors import CameraStream, SampledSensor, SensorParams, SensorsConfig
+from handoverkit.spatial import quat_mul, rotate
 
 __all__ = ["Body", "HumanBody", "RobotBody"]
 
@@ -160,6 +177,8 @@ class RobotBody:
         pad_geoms: the hand's pad geom ids.
         grip_command_rate_hz: rate at which the gripper accepts a new grip
             force, Hz (``GripperParams.command_rate_hz``; the module docstring).
+        camera: its eye-in-hand camera's mounting and intrinsics, or ``None``.
+        camera_name: that camera's name in the model.
     """
 
     kind = "robot"
@@ -174,7 +193,14 @@ class RobotBody:
         root_body: int,
         pad_geoms: tuple[int, ...],
         grip_command_rate_hz: float = 50.0,
+        camera: EyeInHandCamera | None = None,
+        camera_name: str | None = None,
     ) -> None:
+        if (camera is None) != (camera_name is None):
+            raise ConfigError(
+                f"RobotBody({name!r}): expected both camera and camera_name or neither, "
+                f"got camera={camera!r}, camera_name={camera_name!r}"
+            )
         self.name = name
         self.arm = arm
         self.hand = hand
@@ -195,6 +221,11 @@ class RobotBody:
         self._wrench_sample: np.ndarray | None = None
         self._wrench: np.ndarray | None = None
         self._wrench_row: list[float] = self._wrench_absent
+        self.camera = camera
+        self.camera_name = camera_name
+        self.camera_stream: CameraStream | None = None
+        """The camera's timing (after :meth:`make_sensors`); the world attaches its renderer."""
+        self._frame_recorded: CameraFrame | None = None
 
     def make_sensors(self, config: SensorsConfig, rng: np.random.Generator) -> None:
         """Draw this body's sensors (biases, noise streams) from ``rng``."""
@@ -204,6 +235,13 @@ class RobotBody:
         k = len(self.pad_geoms)
         (own,) = rng.spawn(1)  # a child stream: the draws above stay as they were
         self.tactile = SampledSensor(_per_pad(config.tactile, k), 6 * k, own)
+        self.camera_stream = None
+        if self.camera is not None:
+            # A child of the tactile stream: spawning leaves its draws and the
+            # children ``rng`` gives later (the next bodies') as they were.
+            (eye,) = own.spawn(1)
+            self.camera_stream = CameraStream(config.camera, eye)
+        self._frame_recorded = None
         self._wrench_sample, self._wrench, self._wrench_row = None, None, self._wrench_absent
         self.grip_force_held_N, self._grip_tick = 0.0, 0
 
@@ -226,9 +264,16 @@ class RobotBody:
             self.tactile.push(t, contacts.pad_wrench[self.name].ravel())
         if self.tracker.due(t):
             self.tracker.push(t, partner.hand_pose())
+        eye = self.camera_stream
+        if eye is not None and eye.due(t):
+            cam = self.camera
+            assert cam is not None  # a stream exists only with a camera
+            p, q = self.arm.tcp_pose()  # the robot's own kinematics at capture
+            p_cam = p + rotate(q, cam.p_tcp_cam)
+            eye.capture(t, self.arm.data.qpos, p_cam, quat_mul(q, cam.q_tcp_cam))
 
     def observe(self, t: float, cues: tuple[str, ...]) -> Observation:
-        """The robot's observation: encoders and kinematics, F/T, pads, the tracked partner."""
+        """The robot's observation: encoders, kinematics, F/T, pads, the tracked partner, camera."""
         s = self.arm.read_state()  # overwritten next tick: the observation gets copies
         self._state, self._state_fresh = s, True  # apply() this tick reuses it
         p_ft, q_ft = self.arm.ft_pose()
@@ -254,6 +299,7 @@ class RobotBody:
             finger_tangential_N=None if fingers is None else fingers[k:].copy(),
             finger_wrench=self._wrench,
             partner=self._poses.get("tracker", tracked, stamp),
+            camera=None if self.camera_stream is None else self.camera_stream.read(t),
             cues=cues,
         )
 
@@ -290,8 +336,15 @@ class RobotBody:
         ]
 
     def sparse_columns(self) -> list[tuple[str, int]]:
-        """Columns recorded from their first delivered sample on."""
-        return [("ft/wrench", 6), ("finger/wrench", 6 * len(self.pad_geoms))]
+        """Columns recorded from their first delivered sample on.
+
+        With a camera also ``camera/stamp``: a frame's capture time, s,
+        recorded at the tick the frame arrives (only then).
+        """
+        cols = [("ft/wrench", 6), ("finger/wrench", 6 * len(self.pad_geoms))]
+        if self.camera is not None:
+            cols.append(("camera/stamp", 1))
+        return cols
 
     def values(self, obs: Observation, cmd: Command, step_us: float, out: list[float]) -> None:
         """Append this tick's values in :meth:`columns` then :meth:`sparse_columns` order."""
@@ -313,6 +366,13 @@ class RobotBody:
         else:
             out.append(1.0)
             out += fw.ravel().tolist()
+        if self.camera is not None:
+            frame = obs.camera
+            if frame is not None and frame is not self._frame_recorded:  # arrived this tick
+                self._frame_recorded = frame
+                out += (1.0, frame.stamp_s)
+            else:
+                out += (0.0, math.nan)
 
 
 class HumanBody:

@@ -3,6 +3,12 @@
 The object is a **free body** (a free joint, never a weld: DESIGN.md,
 "Simulation rules") with the exact mass and inertia of its spec and geoms
 that carry its friction (see :mod:`handoverkit.objects` for the conventions).
+
+A box also gets its tracking texture (seed 004 II-B,
+:mod:`handoverkit.perception.textures`) on its ``-x`` face and the same
+texture turned on its ``+x`` face (:func:`add_textured_faces`): visual-only
+plates a fraction of a millimetre proud of the faces, with no mass and no
+contacts, so the object's physics is what it is without them.
 """
 
 from __future__ import annotations
@@ -16,8 +22,14 @@ import numpy as np
 
 from handoverkit.errors import ConfigError
 from handoverkit.objects import ObjectSpec
+from handoverkit.perception.textures import TexturedFace, textured_face
 
-__all__ = ["ObjectHandles", "add_object"]
+__all__ = ["FACE_OFFSET_M", "ObjectHandles", "add_object", "add_textured_faces"]
+
+FACE_OFFSET_M = 2e-4
+"""How far a textured plate stands proud of its face, m: far above the depth
+buffer's resolution at a camera's range (micrometres), far below what a
+tracker or the depth noise resolves."""
 
 _MJ_GEOM = {
     "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
@@ -43,6 +55,8 @@ class ObjectHandles:
         site_com: site at the CoM.
         site_grasp_giver: site at the giver's grasp point.
         site_grasp_receiver: site at the receiver's grasp point.
+        face_geoms: the visual-only textured plates (``-x`` face, then
+            ``+x``), empty for objects without a planar face.
     """
 
     body: str
@@ -51,6 +65,7 @@ class ObjectHandles:
     site_com: str
     site_grasp_giver: str
     site_grasp_receiver: str
+    face_geoms: tuple[str, ...] = ()
 
     def body_id(self, model: mujoco.MjModel) -> int:
         """Body id in a compiled model."""
@@ -77,14 +92,16 @@ def add_object(
     solref: tuple[float, float] = (0.005, 1.0),
     solimp: tuple[float, ...] = (0.99, 0.999, 0.001, 0.5, 2.0),
     rgba: tuple[float, float, float, float] = (0.2, 0.5, 0.9, 1.0),
+    textured_faces: bool = True,
 ) -> ObjectHandles:
     """Add ``obj`` to ``spec`` as a free body at ``pos``, ``quat`` (world).
 
     The body gets a free joint (6 DoF, never welded), an explicit inertial
     (exactly ``obj.mass_kg`` at ``obj.p_obj_com`` with ``obj.inertia_com``; the
     geoms contribute no mass), one geom per part carrying ``obj.friction`` and
-    ``obj.condim``, and sites ``{name}/com``, ``{name}/grasp_giver``,
-    ``{name}/grasp_receiver``.
+    ``obj.condim``, sites ``{name}/com``, ``{name}/grasp_giver``,
+    ``{name}/grasp_receiver`` and, for a box, its textured plates
+    (:func:`add_textured_faces`).
 
     Args:
         spec: the model being built.
@@ -103,6 +120,9 @@ def add_object(
             impratio 10); ``timeconst`` must stay >= 2 timesteps.
         solimp: contact impedance ``(dmin, dmax, width m, midpoint, power)``.
         rgba: colour.
+        textured_faces: add the textured plates (visual only; ``False`` builds
+            the object as it was before they existed, for checks that they
+            change nothing).
 
     Returns:
         The names of the created elements.
@@ -153,6 +173,7 @@ def add_object(
     body.add_site(
         name=f"{name}/grasp_receiver", pos=list(obj.grasp_offset_receiver), size=[0.004, 0, 0]
     )
+    faces = add_textured_faces(spec, body, obj, name=name) if textured_faces else ()
     return ObjectHandles(
         body=name,
         joint=f"{name}/free",
@@ -160,4 +181,90 @@ def add_object(
         site_com=f"{name}/com",
         site_grasp_giver=f"{name}/grasp_giver",
         site_grasp_receiver=f"{name}/grasp_receiver",
+        face_geoms=faces,
+    )
+
+
+def add_textured_faces(
+    spec: mujoco.MjSpec, body: mujoco.MjsBody, obj: ObjectSpec, *, name: str
+) -> tuple[str, ...]:
+    """Put ``obj``'s tracking texture on its ``-x`` face and the turned texture on its ``+x`` face.
+
+    The faces are :func:`~handoverkit.perception.textures.textured_face`
+    and its :meth:`~handoverkit.perception.textures.TexturedFace.turned`
+    twin; a box has them, other objects get nothing. Each is a four-vertex
+    mesh plate :data:`FACE_OFFSET_M` outside the face, its corners at the
+    texture's outer pixel corners, with explicit texture coordinates that
+    follow the texture-pixel -> face mapping of
+    :mod:`handoverkit.perception.textures` exactly: texture coordinate
+    ``(s, t)`` is the image point ``(s w, t h)`` (``t = 0`` the first row),
+    and the plate's corner ``centre + (s - 1/2) width_m u_axis + (t - 1/2)
+    height_m v_axis`` carries it. The texture goes in as ``MjsTexture`` data
+    (no files), in linear colour, on a matte material (no specular, no
+    reflection). The plates are visual only: ``contype = conaffinity = 0``,
+    no mass (the body's inertial is explicit), no shadow of their own.
+
+    Args:
+        spec: the model being built.
+        body: the object's body.
+        obj: the object.
+        name: prefix of the texture, material, mesh and geom names.
+
+    Returns:
+        The plates' geom names (``-x`` face first), or ``()``.
+    """
+    face = textured_face(obj)
+    if face is None:
+        return ()
+    tex = face.texture()
+    h, w = tex.shape[:2]
+    texture = spec.add_texture(
+        name=f"{name}/face_texture",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        colorspace=mujoco.mjtColorSpace.mjCOLORSPACE_LINEAR,
+        width=w,
+        height=h,
+        nchannel=3,
+    )
+    texture.data = np.ascontiguousarray(tex, dtype=np.uint8).tobytes()
+    material = spec.add_material(
+        name=f"{name}/face_material",
+        rgba=[1.0, 1.0, 1.0, 1.0],
+        specular=0.0,
+        shininess=0.0,
+        reflectance=0.0,
+        emission=0.0,
+    )
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = texture.name
+    geoms = []
+    for side, f in (("minus_x", face), ("plus_x", face.turned())):
+        mesh = spec.add_mesh(name=f"{name}/face_{side}")
+        mesh.uservert = _plate_corners(f).ravel().tolist()
+        # corners: (s, t) = (0, 0), (1, 0), (1, 1), (0, 1); wound to face outward
+        mesh.usertexcoord = [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0]
+        mesh.userface = [0, 2, 1, 0, 3, 2]
+        mesh.userfacetexcoord = [0, 2, 1, 0, 3, 2]
+        mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # a plate has no volume
+        gname = f"{name}/face_{side}"
+        body.add_geom(
+            name=gname,
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=mesh.name,
+            material=material.name,
+            contype=0,
+            conaffinity=0,
+            mass=0.0,
+            castshadow=False,
+        )
+        geoms.append(gname)
+    return tuple(geoms)
+
+
+def _plate_corners(face: TexturedFace) -> np.ndarray:
+    """Plate corners, object frame ``(4, 3)``: texture ``(s, t)`` = (0,0), (1,0), (1,1), (0,1)."""
+    half_u = 0.5 * face.width_m * face.u_axis
+    half_v = 0.5 * face.height_m * face.v_axis
+    out = face.centre + FACE_OFFSET_M * face.normal
+    return np.array(
+        [out - half_u - half_v, out + half_u - half_v, out + half_u + half_v, out - half_u + half_v]
     )

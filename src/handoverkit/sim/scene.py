@@ -9,8 +9,11 @@ object from the shelf"). :func:`build_scene` puts together, with ``MjSpec``:
 
 * a floor and a (visual) pedestal under each robot base;
 * the shelf, if any: a static board on a post, both with contact friction;
-* every body (:mod:`handoverkit.sim.panda`, :mod:`handoverkit.sim.human_hand`);
-* the object, a free body (:mod:`handoverkit.sim.objects`), upright, placed
+* every body (:mod:`handoverkit.sim.panda`, :mod:`handoverkit.sim.human_hand`),
+  a robot with an eye-in-hand camera (:attr:`RobotBodySpec.camera`) with a
+  MuJoCo camera ``{name}/eye_in_hand`` on its hand (:mod:`handoverkit.sim.camera`);
+* the object, a free body (:mod:`handoverkit.sim.objects`; a box with its
+  visual-only textured faces, whether or not a camera looks), upright, placed
   (``object_start="hand"``, the default) in the giver's hand: its giver
   grasp point at the giver's grasp frame (moved out along the approach axis
   when the object is deeper than the hand), the giver's pads on its
@@ -40,8 +43,10 @@ from handoverkit.errors import ConfigError
 from handoverkit.hands import HandParams
 from handoverkit.human.hand import Q_WORLD_HUMAN_HAND, HumanHandParams
 from handoverkit.objects import ObjectSpec
+from handoverkit.perception.gestures import EyeInHandCamera
 from handoverkit.sim.arm import Arm
 from handoverkit.sim.bodies import HumanBody, RobotBody, body_root
+from handoverkit.sim.camera import add_eye_in_hand_camera
 from handoverkit.sim.contacts import (
     ContactMonitor,
     PartyGeoms,
@@ -96,6 +101,9 @@ class RobotBodySpec:
         impedance: the impedance law's gains; ``q_nullspace=None`` holds the
             start configuration as the null-space posture.
         gripper: the gripper law's parameters.
+        camera: an eye-in-hand RGB-D camera (seed 004 II-B) on the hand, or
+            ``None``; its frames arrive in ``Observation.camera`` with the
+            timing and noise of ``SceneSpec.sensors.camera``.
     """
 
     name: str
@@ -106,6 +114,7 @@ class RobotBodySpec:
     start_quat: _Quat
     impedance: ImpedanceParams = field(default_factory=ImpedanceParams)
     gripper: GripperParams = field(default_factory=GripperParams)
+    camera: EyeInHandCamera | None = None
 
     def __post_init__(self) -> None:
         _check_name("RobotBodySpec.name", self.name)
@@ -113,6 +122,15 @@ class RobotBodySpec:
         _check_pose(f"RobotBodySpec({self.name}).start", self.start_pos, self.start_quat)
         if not isinstance(self.hand, HandParams):
             raise ConfigError(f"RobotBodySpec.hand: expected HandParams, got {self.hand!r}")
+        if self.camera is not None and not isinstance(self.camera, EyeInHandCamera):
+            raise ConfigError(
+                f"RobotBodySpec.camera: expected an EyeInHandCamera or None, got {self.camera!r}"
+            )
+
+    @property
+    def camera_name(self) -> str | None:
+        """The MuJoCo name of its eye-in-hand camera, or ``None`` without one."""
+        return None if self.camera is None else f"{self.name}/eye_in_hand"
 
 
 @dataclass(frozen=True)
@@ -484,8 +502,14 @@ def _palm_clearance(b: BodySpec) -> float:
     return b.hand.palm_clearance_m
 
 
-def build_scene(scene: SceneSpec) -> Scene:
+def build_scene(scene: SceneSpec, *, textured_faces: bool = True) -> Scene:
     """Build and initialise the scene ``scene`` (see the module docstring).
+
+    Args:
+        scene: what to build.
+        textured_faces: give a box object its textured plates (visual only;
+            ``False`` builds the model without them, for checks that they
+            change nothing).
 
     Raises:
         ConfigError: a start pose an arm cannot reach.
@@ -503,6 +527,8 @@ def build_scene(scene: SceneSpec) -> Scene:
             robot_handles[b.name] = add_panda(
                 spec, prefix=f"{b.name}/", base_pos=b.base_pos, base_quat=b.base_quat, hand=b.hand
             )
+            if b.camera is not None and b.camera_name is not None:
+                add_eye_in_hand_camera(spec, robot_handles[b.name], b.camera, b.camera_name)
     # The object is upright and its giver grasp point sits in the giver's grasp
     # frame, moved out along the approach axis if the object is deeper than the
     # hand (so the palm does not start inside it); or it stands on the shelf.
@@ -516,7 +542,7 @@ def build_scene(scene: SceneSpec) -> Scene:
     else:
         assert scene.shelf is not None  # SceneSpec checks it
         p_obj = scene.shelf.object_pos(obj)
-    obj_h = add_object(spec, obj, name="object", pos=tuple(p_obj))
+    obj_h = add_object(spec, obj, name="object", pos=tuple(p_obj), textured_faces=textured_faces)
     for b in scene.bodies:
         if isinstance(b, HumanBodySpec):
             human_handles[b.name] = add_human_hand(
@@ -553,6 +579,8 @@ def build_scene(scene: SceneSpec) -> Scene:
                 body_root(model, rh.body_names[0]),
                 pads,
                 grip_command_rate_hz=b.gripper.command_rate_hz,
+                camera=b.camera,
+                camera_name=b.camera_name,
             )
         else:
             hh = human_handles[b.name]

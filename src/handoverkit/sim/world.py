@@ -47,10 +47,21 @@ With a shelf (:class:`~handoverkit.sim.scene.ShelfSpec`, seed 004 IV):
 * ``meta["shelf"]`` says where it is (``spot``, ``top_z_m``, ``top_centre``,
   ``size_m``), ``meta["object_start"]`` where the object started, and
   ``/truth/shelf/contact`` whether the object touches it at each tick.
+
+A robot with an eye-in-hand camera (:attr:`~handoverkit.sim.scene.RobotBodySpec.camera`)
+gets a :class:`~handoverkit.sim.camera.CameraRenderer` for the trial: a child
+process started when :meth:`World.run` starts, before the loop, and closed
+when the trial ends (or fails). Its body asks for a render at each capture
+tick and collects it at the delivery tick, so the rendering overlaps the
+physics ticks in between; the frames seen depend on the simulated clock
+alone. ``meta["cameras"]`` says, per role, how many frames were rendered and
+how long the child took per frame. Without a camera no process is started
+and nothing changes.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Mapping
@@ -65,7 +76,9 @@ from handoverkit.errors import ConfigError
 from handoverkit.mechanics import GRAVITY
 from handoverkit.party import Command, Observation, Party, Role
 from handoverkit.sim.bodies import HumanBody, RobotBody
+from handoverkit.sim.camera import CameraRenderer
 from handoverkit.sim.scene import RobotBodySpec, Scene
+from handoverkit.sim.sensors import CameraStream
 from handoverkit.spatial import matrix_from_quat
 from handoverkit.trial import Trial
 
@@ -246,7 +259,41 @@ class World:
     # -- the loop ---------------------------------------------------------
 
     def run(self, progress: bool = False) -> WorldResult:
-        """Run the trial to its end; returns the recorded :class:`Trial`."""
+        """Run the trial to its end; returns the recorded :class:`Trial`.
+
+        Raises:
+            NotAvailableError: a robot has a camera and no OpenGL context can
+                be made for its renderer.
+        """
+        with contextlib.ExitStack() as stack:
+            cameras = self._start_cameras(stack)
+            return self._run(progress, cameras)
+
+    def _start_cameras(
+        self, stack: contextlib.ExitStack
+    ) -> list[tuple[str, CameraStream, CameraRenderer]]:
+        """A renderer per robot camera, closed (and the stream detached) when ``stack`` closes.
+
+        They start before the jit warm-up so that their GL contexts are made
+        meanwhile. Returns ``(role, stream, renderer)`` triples.
+        """
+        out = []
+        for seat in (self.giver, self.receiver):
+            body = seat.body
+            if not isinstance(body, RobotBody) or body.camera_stream is None:
+                continue
+            stream = body.camera_stream
+            assert body.camera_name is not None  # a stream exists only with a camera
+            renderer = stack.enter_context(
+                CameraRenderer(self.scene.model, body.camera_name, sensor=stream.params)
+            )
+            stack.callback(stream.reset, 0.0, None)  # after the trial: no renderer attached
+            out.append((seat.role.value, stream, renderer))
+        return out
+
+    def _run(
+        self, progress: bool, cameras: list[tuple[str, CameraStream, CameraRenderer]]
+    ) -> WorldResult:
         from handoverkit.sim.recorder import TickRecorder
 
         sc = self.scene
@@ -263,8 +310,12 @@ class World:
         for seat in seats:
             for sensor in seat.body.sensors():
                 sensor.reset(t0_s)
+        for _, stream, renderer in cameras:
+            stream.reset(t0_s, renderer)
 
         jit.warm_up(progress)  # compile or load the kernels before their first use
+        for _, _, renderer in cameras:
+            renderer.wait_ready()  # NotAvailableError here, before the first tick
         mujoco.mj_forward(m, d)
         contacts = sc.contacts.update(d)
         self._push_sensors(t0_s, contacts)
@@ -404,6 +455,20 @@ class World:
         )
         if len(robots) == 1:
             meta["robot_role"] = robots[0]  # the one robot of r2h / h2r
+        if cameras:
+            meta["cameras"] = {
+                role: {
+                    "camera": renderer.camera,
+                    "frames": len(renderer.render_s),
+                    "render_ms_mean": 1e3 * float(np.mean(renderer.render_s))
+                    if renderer.render_s
+                    else None,
+                    "noise_ms_mean": 1e3 * float(np.mean(renderer.noise_s))
+                    if renderer.noise_s
+                    else None,
+                }
+                for role, _, renderer in cameras
+            }
         shelf = sc.spec.shelf
         if shelf is not None:
             meta["shelf"] = {

@@ -503,3 +503,35 @@ def test_tracked_features_become_the_planes_3d_points():
     assert valid.all()
     truth = CAM.backproject(features_from_homography(H_true, ref_uv), np.full(8, 0.45))
     np.testing.assert_allclose(points, truth, atol=0.45 * 0.1 / CAM.fx + 1e-12)
+
+
+def test_acquire_finds_the_patch_tens_of_pixels_from_its_prediction():
+    H_true = _motion(4.0, 1.02, 30.0, -22.0)
+    frame = _render(H_true)
+    plain = HomographyTracker(REFERENCE, roi=ROI)
+    plain.reset(np.eye(3))
+    assert not plain.track(frame).ok or _corner_error(plain, plain.H, H_true) > 1.0
+    tracker = HomographyTracker(REFERENCE, roi=ROI)
+    assert tracker.acquire(frame, np.eye(3), search_px=40)
+    assert _corner_error(tracker, tracker.H, H_true) < 0.3
+    # Out of the search window: not found, and the track says so.
+    far = _render(_motion(0.0, 1.0, 75.0, 0.0))
+    assert not HomographyTracker(REFERENCE, roi=ROI).acquire(far, np.eye(3), search_px=10)
+    with pytest.raises(ConfigError, match="search_px"):
+        tracker.acquire(frame, np.eye(3), search_px=-1)
+
+
+def test_a_template_from_another_image_tracks_in_frames_of_the_camera_size():
+    # The template is the face alone (a texture or a scan), the frames the camera's.
+    face_only = np.ascontiguousarray(REFERENCE[Y0 : Y0 + OH, X0 : X0 + OW])
+    tracker = HomographyTracker(face_only, roi=(0, 0, OW, OH), image_size=(W, H))
+    H_true = _motion(2.0, 1.0, 4.0, 3.0)
+    tracker.reset(H_true @ _T(X0, Y0) @ _T(1.5, -1.0))  # from 2 px off
+    res = tracker.track(_render(H_true))
+    assert res.ok, res.reason
+    d = res.corners_uv - features_from_homography(H_true @ _T(X0, Y0), tracker.corners_ref_uv)
+    assert float(np.max(np.linalg.norm(d, axis=1))) < 0.3
+    with pytest.raises(InputError, match="image_size"):
+        tracker.track(face_only)
+    with pytest.raises(ConfigError, match="image_size"):
+        HomographyTracker(face_only, roi=(0, 0, OW, OH), image_size=(0, 240))

@@ -423,3 +423,34 @@ def test_plot_haptic_writes_a_png_atomically(tmp_path: Path, monkeypatch) -> Non
         plot_haptic(tr, tmp_path / "new.png", dpi=60)
     assert [p.name for p in tmp_path.iterdir()] == ["haptic.png"]  # no partial or temp file
     assert path.read_bytes() == good  # the old figure is left as it was
+
+
+def test_visual_servo_figure_draws_the_error_and_both_velocity_parts(tmp_path):
+    from handoverkit.plots import plot_visual_servo, visual_servo_figure
+
+    t = np.arange(0.0, 6.0, 1.0 / 60.0)
+    tr = Trial(meta={"robot_role": "receiver", "scenario": "h2r", "controller": "haptic-fsm"})
+    on = t >= 1.0
+    err = np.where(on, 0.05 * np.exp(-0.8 * (t - 1.0)), np.nan)
+    tr.set_series("/receiver/signal/vs_error_m", t, err)
+    for name, v in (("vs_v_cl_mps", 0.04), ("vs_v_d_mps", 0.06), ("vs_w_cl_radps", 0.1),
+                    ("vs_w_d_radps", 0.2)):  # fmt: skip
+        tr.set_series(f"/receiver/signal/{name}", t, np.where(on, v, np.nan))
+    tr.set_series("/receiver/phase", [0.0, 1.0, 5.0], ["cue_wait", "approach", "grasp"])
+    fig = visual_servo_figure(tr, eps_vs_m=0.0075)
+    ax_e, ax_v, ax_w = fig.axes[:3]
+    lines = {ln.get_label(): ln for ln in ax_e.get_lines()}
+    np.testing.assert_allclose(lines["$|e|$"].get_ydata(), 1e3 * err)
+    assert lines["$\\epsilon_{vs}$"].get_ydata()[0] == pytest.approx(7.5)
+    for ax, values in ((ax_v, (40.0, 60.0)), (ax_w, (100.0, 200.0))):
+        parts = [ln for ln in ax.get_lines() if ln.get_label().startswith("$|")]
+        assert len(parts) == 2  # closed loop and disturbance, besides the state lines
+        got = sorted(1e3 * float(np.nanmax(ln.get_ydata())) for ln in parts)
+        np.testing.assert_allclose(got, values)
+    assert ax_e.get_xlim()[0] < 1.0 < ax_e.get_xlim()[1]
+    out = plot_visual_servo(tr, tmp_path / "vs.png")
+    assert out.stat().st_size > 10_000
+    with pytest.raises(InputError, match="vision"):
+        visual_servo_figure(Trial())
+    with pytest.raises(ConfigError):
+        visual_servo_figure(tr, role="robot")

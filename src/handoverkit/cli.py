@@ -14,6 +14,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from handoverkit import __version__
 from handoverkit.errors import ConfigError, HandoverError
@@ -64,6 +65,16 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
         "--shelf", action="store_true", default=None,
         help="r2h/h2r: a shelf beside the robot (r2h: the robot picks the object from it; "
         "h2r: it places it there after the handover)",
+    )  # fmt: skip
+    p.add_argument(
+        "--vision", action="store_true", default=None,
+        help="r2h/h2r: the robot gets an eye-in-hand RGB-D camera (seed 004 II-B; rendered "
+        "with MUJOCO_GL=egl); haptic-fsm then starts on the person's hand sign and, in h2r, "
+        "servoes onto the object's textured face (needs a box object)",
+    )  # fmt: skip
+    p.add_argument(
+        "--no-ekf", action="store_true",
+        help="--vision: servo without the EKF on the object's velocity (seed 004 Fig. 6 baseline)",
     )  # fmt: skip
     p.add_argument("--config", type=Path, default=None, help="TOML file overriding any parameter")
     p.add_argument(
@@ -277,13 +288,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
             raise ConfigError(f"{flag}: only with --robot (a real wrist sensor)")
     from handoverkit.runner import RunOptions, run, summary_table
 
+    controller_params: dict[str, Any] = {}
+    if args.model is not None:
+        controller_params["model"] = str(args.model)
+    if args.no_ekf:
+        if not args.vision:
+            raise ConfigError("--no-ekf: only with --vision (it turns off the servo's EKF)")
+        controller_params["vision"] = {"use_ekf": False}
     overrides = {
         "controller": args.controller,
         "object": args.object_name,
         "seed": args.seed,
         "human_profile": args.human_profile,
         "shelf": args.shelf,
-        "controller_params": None if args.model is None else {"model": str(args.model)},
+        "vision": args.vision,
+        "controller_params": controller_params or None,
     }
     options = RunOptions(
         scenario=args.scenario,
@@ -324,7 +343,8 @@ def _run_on_robot(args: argparse.Namespace) -> int:
             f"--robot: runs r2h or h2r (the robot gives or receives), got {args.scenario!r}"
         )
     for flag, value in (("--seed", args.seed), ("--human-profile", args.human_profile),
-                        ("--shelf", args.shelf), ("--config", args.config)):  # fmt: skip
+                        ("--shelf", args.shelf), ("--config", args.config),
+                        ("--vision", args.vision)):  # fmt: skip
         if value is not None:
             raise ConfigError(f"--robot: {flag} belongs to the simulation")
     party = RobotController(

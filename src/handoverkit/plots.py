@@ -800,3 +800,111 @@ def plot_haptic(
     with atomic_write(path) as fh:
         fig.savefig(fh, format="png", dpi=dpi)
     return Path(path)
+
+
+def _vs_role(trial: Trial, role: object) -> str:
+    if role is not None:
+        if role not in ("giver", "receiver"):
+            raise ConfigError(
+                f"visual_servo_figure.role: expected 'giver' or 'receiver', got {role!r}"
+            )
+        return str(role)
+    for r in ("receiver", "giver"):
+        if _has_samples(trial, f"/{r}/signal/vs_error_m"):
+            return r
+    raise InputError(
+        "visual_servo_figure: the trial has no visual-servo signals (/<role>/signal/vs_error_m); "
+        "run h2r with the haptic-fsm controller and --vision"
+    )
+
+
+def visual_servo_figure(
+    trial: Trial, role: str | None = None, *, eps_vs_m: float | None = None, dpi: int = 150
+) -> Figure:
+    """The visual servo of a trial like seed 004 Fig. 6, as an unsaved figure.
+
+    Panels over a shared time axis, shaded by the controller's state:
+
+    1. the feature error norm ``|e| = |s - s*|`` (eq. 15), mm, with
+       ``eps_vs`` dashed when given;
+    2. the translational velocity norms of the camera twist's two parts:
+       closed loop ``|v_cl|`` (eq. 15) and disturbance compensation
+       ``|v_d_hat|`` (eq. 14, the EKF's estimate of the object's motion), m/s;
+    3. the same for the angular velocity, rad/s.
+
+    The signals are per camera frame, held between frames (steps).
+
+    Raises:
+        ConfigError: a bad ``dpi`` or ``role``.
+        InputError: no visual-servo signals in the trial.
+    """
+    dpi = _check_dpi("visual_servo_figure", dpi)
+    role = _vs_role(trial, role)
+
+    def signal(name: str) -> tuple[np.ndarray, np.ndarray] | None:
+        return _scalar(trial, f"/{role}/signal/{name}")
+
+    fig = Figure(figsize=(8.0, 6.2), dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = list(fig.subplots(3, 1, sharex=True))
+    spans = phase_spans(trial, role)
+    colors = _state_colors([s for s, _, _ in spans])
+    changes = sorted({a for _, a, _ in spans} | {b for _, _, b in spans[:-1]})
+    for ax in axes:
+        _shade_states(ax, spans, colors, changes)
+        ax.grid(True, lw=0.4, color="0.9")
+    ax_e, ax_v, ax_w = axes
+    err = signal("vs_error_m")
+    if err is not None and np.any(np.isfinite(err[1])):
+        ax_e.plot(err[0], 1e3 * err[1], color="k", lw=1.2, drawstyle="steps-post", label="$|e|$")
+    else:
+        _no_data(ax_e, "feature error")
+    if eps_vs_m is not None:
+        ax_e.axhline(1e3 * eps_vs_m, color="#D95F02", lw=0.9, ls="--", label="$\\epsilon_{vs}$")
+    ax_e.set_ylabel("feature error\n$|e|$ [mm]")
+    for ax, (cl, dist), unit, sym in (
+        (ax_v, ("vs_v_cl_mps", "vs_v_d_mps"), "m/s", "v"),
+        (ax_w, ("vs_w_cl_radps", "vs_w_d_radps"), "rad/s", "\\omega"),
+    ):
+        drawn = False
+        for name, label, color in (
+            (cl, f"$|{sym}_{{cl}}|$ closed loop", "#1B9E77"),
+            (dist, f"$|\\hat{{{sym}}}_d|$ disturbance (EKF)", "#7570B3"),
+        ):
+            data = signal(name)
+            if data is not None and np.any(np.isfinite(data[1])):
+                ax.plot(*data, color=color, lw=1.1, drawstyle="steps-post", label=label)
+                drawn = True
+        if not drawn:
+            _no_data(ax, "servo velocity")
+        ax.set_ylabel(f"{'translational' if sym == 'v' else 'rotational'}\n[{unit}]")
+    axes[-1].set_xlabel("time [s]")
+    for ax in axes:
+        _legend_right(ax)
+    if err is not None:
+        finite = np.isfinite(err[1])
+        if np.any(finite):
+            t0, t1 = float(err[0][finite][0]), float(err[0][finite][-1])
+            pad = 0.05 * max(t1 - t0, 0.1)
+            axes[-1].set_xlim(t0 - pad, t1 + pad)
+    meta = trial.meta
+    bits = [f"{role} visual servo"]
+    if meta.get("human_profile") is not None:
+        bits.append(f"human profile {meta['human_profile']}")
+    fig.suptitle(_title(meta, None) + "\n" + "  |  ".join(bits), fontsize=9)
+    return fig
+
+
+def plot_visual_servo(
+    trial: Trial,
+    path: str | os.PathLike[str],
+    role: str | None = None,
+    *,
+    eps_vs_m: float | None = None,
+    dpi: int = 150,
+) -> Path:
+    """Write :func:`visual_servo_figure` of ``trial`` as a PNG (atomically); returns the path."""
+    fig = visual_servo_figure(trial, role, eps_vs_m=eps_vs_m, dpi=dpi)
+    with atomic_write(path) as fh:
+        fig.savefig(fh, format="png", dpi=dpi)
+    return Path(path)

@@ -208,6 +208,7 @@ def build_world(
             retract_pos=np.asarray(rc.retract_pos, dtype=float),
             t_go_s=config.t_go_s,
             shelf_tcp=spec.shelf_tcp(name),  # None without a shelf
+            camera=getattr(spec.body(name), "camera", None),  # its eye-in-hand camera, if any
         )
         robot = make_controller(config.controller, context, config.controller_params)
         parties[name] = robot_wrapper(robot) if robot_wrapper is not None else robot
@@ -224,6 +225,17 @@ def build_world(
     return sim_world.World(
         scene, parties, np.random.default_rng(seq_sensors), timing=config.timing, meta=meta
     )
+
+
+def _eps_vs(config: ScenarioConfig) -> float:
+    """The visual servo's accuracy ``eps_vs`` the haptic-fsm ran with, m."""
+    from handoverkit.config import replace_from_dict
+    from handoverkit.controllers.haptic_fsm import HapticFsmParams
+
+    params = replace_from_dict(
+        HapticFsmParams(), config.controller_params, where="controller_params"
+    )
+    return float(params.vision.servo.eps_vs)
 
 
 def _run_world(config: ScenarioConfig, out_dir: Path | None, options: RunOptions) -> RunResult:
@@ -246,6 +258,15 @@ def _run_world(config: ScenarioConfig, out_dir: Path | None, options: RunOptions
             from handoverkit.plots import plot_haptic
 
             result.files["haptic"] = plot_haptic(res.trial, out_dir / "haptic.png", tactile[0])
+        servoed = [r for r in ("receiver", "giver") if f"/{r}/signal/vs_error_m" in res.trial]
+        if servoed:
+            # Seed 004 Fig. 6: the feature error and the servo's two velocity parts.
+            from handoverkit.plots import plot_visual_servo
+
+            eps = _eps_vs(config)
+            result.files["visual_servo"] = plot_visual_servo(
+                res.trial, out_dir / "visual_servo.png", servoed[0], eps_vs_m=eps
+            )
         if options.video:
             from handoverkit.sim.render import render_video
 

@@ -10,6 +10,7 @@ from handoverkit.hands import HandParams
 from handoverkit.mechanics import GRAVITY
 from handoverkit.objects import ObjectSpec
 from handoverkit.party import Role
+from handoverkit.perception.gestures import EyeInHandCamera
 from handoverkit.spatial import rotate
 
 __all__ = ["ControllerContext"]
@@ -36,6 +37,9 @@ class ControllerContext:
             the object stands on the shelf's spot, ``(3,)``, m (seed 004 IV:
             H2R places the object "in a predefined position on the shelf",
             R2H picks it from there); ``None`` in a scene without a shelf.
+        camera: the robot's eye-in-hand camera (its intrinsics and its mount on
+            the hand, the hand-eye calibration), whose frames arrive as
+            ``Observation.camera``; ``None`` without one.
     """
 
     role: Role
@@ -47,6 +51,7 @@ class ControllerContext:
     retract_pos: np.ndarray
     t_go_s: float = 0.0
     shelf_tcp: np.ndarray | None = None
+    camera: EyeInHandCamera | None = None
 
     @property
     def approach_axis(self) -> np.ndarray:

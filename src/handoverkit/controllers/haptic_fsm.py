@@ -81,12 +81,16 @@ import numpy as np
 
 from handoverkit.control.grasp_force import GraspForceController, GraspForceParams, GraspMode
 from handoverkit.controllers.context import ControllerContext
+from handoverkit.controllers.vision import FaceServo, FaceServoParams, FaceServoStep
 from handoverkit.errors import ConfigError
 from handoverkit.estimation.handover_pose import HandoverPoseParams, HandoverPosePredictor
 from handoverkit.estimation.tactile import FingertipForces, pulling_direction
 from handoverkit.motion.target_shaper import TargetShaper
-from handoverkit.party import Command, Observation, Role
+from handoverkit.party import CameraFrame, Command, Observation, Role
 from handoverkit.perception.cues import Cue, CueKind, CueSource, ScriptedCueSource
+from handoverkit.perception.gestures import VisibleScriptedGestureSource
+from handoverkit.perception.textures import textured_face
+from handoverkit.spatial import integrate_quat, quat_error, rotate
 
 __all__ = ["HapticFsmController", "HapticFsmParams"]
 
@@ -94,6 +98,24 @@ _DYNAMIC_STATES = frozenset(
     ("cue_wait", "pick", "init", "approach", "wait", "grasp", "move_back", "place", "hold")
 )
 """States whose slip avoidance runs in dynamic mode (seed 004 III; *Sharing* is static)."""
+
+_VS_START_DISTANCE_M = 0.05
+"""The servo starts once the hand is this close to the predicted pre-grasp and the
+partner's hand this close to where the prediction says it stops (it presents), m."""
+_UPRIGHT = np.array([1.0, 0.0, 0.0, 0.0])  # the object's orientation every scene starts with
+
+_VS_SIGNALS = (
+    "vs_error_m",
+    "vs_v_cl_mps",
+    "vs_w_cl_radps",
+    "vs_v_d_mps",
+    "vs_w_d_radps",
+    "vs_tracked",
+    "vs_zncc",
+)
+"""Recorded with a camera (seed 004 Fig. 6): the feature error norm; the norms of the
+closed-loop (``v_cl``) and disturbance (``-v_d_hat``) parts of the camera twist,
+translational and rotational; whether the last frame was measured; its ZNCC."""
 
 
 @dataclass(frozen=True)
@@ -140,6 +162,16 @@ class HapticFsmParams:
             held bottle for one 2 ms sample; the law's floor (1 N) then went to
             the gripper, which holds a command 20 ms, and the bottle fell.
         stiffness: Cartesian stiffness ``[k_p x3, k_o x3]``, N/m and N m/rad.
+        vision: the visual servoing of H2R's approach, used when the
+            controller's context has an eye-in-hand camera
+            (:class:`~handoverkit.controllers.vision.FaceServoParams`; the
+            servo's gains are seed 004 Table I's).
+        h2r_sign: the hand sign that starts H2R when the cue comes from the
+            camera (seed 004 III: "turn left").
+        r2h_sign: the hand sign that starts R2H (seed 004 III: "turn right").
+        level_rate_radps: after a visually servoed grasp (the hand turned with
+            the object) the hand turns back to its start orientation at this
+            rate while it carries the object away, rad/s.
     """
 
     nu_w: float = 0.98
@@ -162,6 +194,10 @@ class HapticFsmParams:
     retract_delay_s: float = 0.3
     contact_loss_hold_s: float = 0.1
     stiffness: tuple[float, ...] = (600.0, 600.0, 600.0, 30.0, 30.0, 30.0)
+    vision: FaceServoParams = field(default_factory=FaceServoParams)
+    h2r_sign: str = "turn left"
+    r2h_sign: str = "turn right"
+    level_rate_radps: float = 0.5
 
     def __post_init__(self) -> None:
         if not 0.0 < self.nu_s < self.nu_w < 1.0:
@@ -179,6 +215,7 @@ class HapticFsmParams:
             "slow_speed_mps",
             "arrive_tol_m",
             "close_force_N",
+            "level_rate_radps",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not (
@@ -206,6 +243,11 @@ class HapticFsmParams:
         if not isinstance(self.grasp, GraspForceParams):
             raise ConfigError(
                 f"HapticFsmParams.grasp: expected GraspForceParams, got {type(self.grasp).__name__}"
+            )
+        if not isinstance(self.vision, FaceServoParams):
+            raise ConfigError(
+                "HapticFsmParams.vision: expected FaceServoParams, got "
+                f"{type(self.vision).__name__}"
             )
         k = np.asarray(self.stiffness, dtype=float)
         if k.shape != (6,) or np.any(~np.isfinite(k)) or np.any(k < 0):
@@ -251,7 +293,14 @@ class HapticFsmController:
         self.params = params or HapticFsmParams()
         self.role = context.role
         kind = CueKind.R2H if self.role is Role.GIVER else CueKind.H2R
-        self.cues: CueSource = cues if cues is not None else ScriptedCueSource(kind)
+        camera = context.camera
+        if cues is None:
+            if camera is None:
+                cues = ScriptedCueSource(kind)
+            else:  # the person shows the sign at "go"; seen only with the hand in view
+                sign = self.params.r2h_sign if self.role is Role.GIVER else self.params.h2r_sign
+                cues = VisibleScriptedGestureSource(sign, camera, show_at_s=context.t_go_s)
+        self.cues: CueSource = cues
         obj, hand = context.object, context.hand
         self._obj = obj
         self._hand = hand
@@ -283,6 +332,20 @@ class HapticFsmController:
             gp.min_force_N,
         )
         self._zero6 = np.zeros(6)
+        self.vision: FaceServo | None = None
+        if camera is not None and self.role is Role.RECEIVER:
+            face = textured_face(obj)
+            if face is None:
+                raise ConfigError(
+                    f"haptic-fsm with vision: the object {obj.name!r} ({obj.geometry}) has no "
+                    f"textured planar face to servo on; use a box (box-small, box-large)"
+                )
+            # The grasp in the object frame: the hand at its start orientation on the
+            # upright object (the frame every scene starts it in), at the receiver
+            # grasp point moved out by the hand's standoff, as _grasp_point aims.
+            a = self._axis
+            p_obj_tcp = np.asarray(obj.grasp_offset_receiver, dtype=float) - a * self._standoff
+            self.vision = FaceServo(camera, face, p_obj_tcp, self._q_hand, self.params.vision)
         self._reset_state()
 
     # -- state --------------------------------------------------------------
@@ -317,6 +380,19 @@ class HapticFsmController:
         self._predicted: tuple[float, float, float] | None = None
         self._n_retries = 0
         self._frozen = False
+        self._q_hand = np.asarray(self.context.start_quat, dtype=float).copy()
+        self._axis = self.context.approach_axis
+        self._axis_xyz = tuple(self._axis.tolist())
+        self._pull = pulling_direction(self._q_hand)
+        self._servoing = False  # the visual servo drives the TCP (H2R with a camera)
+        self._vs_p = np.zeros(3)
+        self._vs_twist = np.zeros(6)
+        self._vs_last: FaceServoStep | None = None
+        self._frame_last: object = None
+        self._vs_signals: dict[str, float] = {}
+        if self.vision is not None:
+            self.vision.stop()
+            self._vs_signals = dict.fromkeys(_VS_SIGNALS, math.nan)
         self._mode = GraspMode.DYNAMIC
         for g in self._grasp:
             g.mode = GraspMode.DYNAMIC
@@ -460,12 +536,38 @@ class HapticFsmController:
             self._grip = min(grip, self._hand.max_grip_force_N)
         else:
             self._grip = 0.0
-        p_cmd, v_cmd = self._shaper.step(self._goal, self._dt_s)
-        twist = np.zeros(6)
-        twist[:3] = v_cmd
+        if self._servoing:
+            # The servo's twist, held between frames, integrated into the target.
+            dt = self._dt_s
+            tw = self._vs_twist
+            self._vs_p = self._vs_p + tw[:3] * dt
+            self._q_hand = integrate_quat(self._q_hand, tw[3:], dt)
+            p_cmd, twist = self._vs_p, tw.copy()
+        else:
+            p_cmd, v_cmd = self._shaper.step(self._goal, self._dt_s)
+            twist = np.zeros(6)
+            twist[:3] = v_cmd
+            if self.vision is not None and self.phase in ("place", "hold", "retract"):
+                self._level_hand()
         g = max(self._grasp, key=lambda c: c.f_n_cmd)
         fz_i = self.f_z_init_N
         p = self.params
+        signals = {
+            "f_z_N": self._f[2],
+            "f_pull_N": self.f_pull_N,
+            "f_z_init_N": fz_i,
+            "sharing_level_N": p.nu_s * fz_i,
+            "abort_level_N": p.nu_w * fz_i,
+            "phi_z_N": p.phi_z_N,
+            "phi_p_N": p.phi_p_N,
+            "f_n_ls_N": g.f_n_ls,
+            "f_n_dynamic_N": g.f_n_dynamic,
+            "slip_omega_radps": g.omega,
+            "tactile_bad_samples": float(self._n_bad),
+            "tactile_tared": 0.0 if self._bias is None else 1.0,
+        }
+        if self._vs_signals:
+            signals.update(self._vs_signals)
         return Command(
             p_world_target=p_cmd.copy(),
             q_world_target=self._q_hand,
@@ -474,21 +576,18 @@ class HapticFsmController:
             wrench_ff=self._zero6,
             grip_force_N=self._grip,
             phase=self.phase,
-            signals={
-                "f_z_N": self._f[2],
-                "f_pull_N": self.f_pull_N,
-                "f_z_init_N": fz_i,
-                "sharing_level_N": p.nu_s * fz_i,
-                "abort_level_N": p.nu_w * fz_i,
-                "phi_z_N": p.phi_z_N,
-                "phi_p_N": p.phi_p_N,
-                "f_n_ls_N": g.f_n_ls,
-                "f_n_dynamic_N": g.f_n_dynamic,
-                "slip_omega_radps": g.omega,
-                "tactile_bad_samples": float(self._n_bad),
-                "tactile_tared": 0.0 if self._bias is None else 1.0,
-            },
+            signals=signals,
         )
+
+    def _level_hand(self) -> None:
+        """Turn the hand back toward its start orientation at ``level_rate_radps``."""
+        err = quat_error(self.context.start_quat, self._q_hand)
+        angle = float(np.linalg.norm(err))
+        if angle < 1e-6:
+            return
+        dt = self._dt_s
+        step = min(angle, self.params.level_rate_radps * dt)
+        self._q_hand = integrate_quat(self._q_hand, err * (step / (angle * dt)), dt)
 
     def _on_cue(self, obs: Observation, t: float) -> None:
         if not self._holding:
@@ -629,8 +728,12 @@ class HapticFsmController:
 
     def _h2r(self, obs: Observation, t: float) -> None:
         p = self.params
+        if self.vision is not None and self.phase in ("approach", "grasp"):
+            self._h2r_visual(obs, t)
         phase = self.phase
-        if phase == "approach":
+        if phase == "approach" and self.vision is not None:
+            pass  # _h2r_visual drives the approach
+        elif phase == "approach":
             g = self._grasp_point()
             if g is None:
                 return
@@ -649,6 +752,7 @@ class HapticFsmController:
         elif phase == "grasp":
             missed = obs.gripper_width_m < self._obj.grip_width_m - 0.01
             if missed or (t - self._t_phase > 1.0 and not self._touching()):
+                self._end_servo()
                 self._holding = self._closing = False
                 self._slow(False)
                 self._n_retries += 1
@@ -672,6 +776,110 @@ class HapticFsmController:
                     self._enter("hold", t)
         elif phase == "place":
             self._place(obs, t)
+
+    # -- H2R with the camera (seed 004 II-B) ---------------------------------
+
+    def _h2r_visual(self, obs: Observation, t: float) -> None:
+        """*Approach* and *Grasp* of H2R with visual servoing onto the object's face.
+
+        Without a track the hand goes to the pre-grasp predicted from the
+        tracked hand (as without a camera); once it is near it and the
+        partner's hand has come near its predicted stop (the person presents
+        the object), it looks on each new frame for the face where the tracked
+        hand puts the object and, once found, the visual servo drives the TCP.
+        The hand closes when the feature error is below ``eps_vs`` (seed 004
+        III-A) or a fingertip touches, and the servo keeps the hand on the
+        object until both fingertips touch. A track
+        lost for ``vision.lost_after_s`` sends the hand back to the pre-grasp.
+        """
+        vis = self.vision
+        assert vis is not None
+        p = self.params
+        frame = obs.camera
+        new = frame is not None and frame is not self._frame_last
+        if new:
+            self._frame_last = frame
+        if self._servoing and new:
+            assert frame is not None
+            self._servo_frame(frame)
+        if self.phase == "grasp":
+            if self._servoing and self._touching():
+                self._end_servo()  # both fingertips on it: the grasp law holds it from here
+            return
+        if not self._servoing:
+            g = self._grasp_point()
+            if g is None:
+                return
+            self._goal = self._along(g, -p.pregrasp_m)
+            near = _dist(obs.p_world_ee.tolist(), self._goal.tolist()) < _VS_START_DISTANCE_M
+            hand = obs.partner
+            presented = (
+                hand is not None
+                and self._predicted is not None
+                and bool(np.all(np.isfinite(hand.p_world)))
+                and _dist(hand.p_world.tolist(), self._predicted) < _VS_START_DISTANCE_M
+            )
+            if new and near and presented:
+                assert hand is not None
+                assert frame is not None
+                p_obj = np.asarray(hand.p_world, dtype=float) - np.asarray(
+                    self._obj.grasp_offset_giver, dtype=float
+                )
+                if vis.start(frame, p_obj, _UPRIGHT):
+                    self._begin_servo()
+                    self._servo_frame(frame)
+            return
+        st = self._vs_last
+        if st is not None and st.lost:
+            self._end_servo()
+            self._n_retries += 1
+            self._enter("approach", t, "pre")
+            return
+        converged = st is not None and st.command is not None and st.command.converged
+        touched = max(self._fn) >= p.grasp.contact_threshold_N
+        if converged or touched:
+            self._holding = self._closing = True
+            self._enter("grasp", t)
+
+    def _begin_servo(self) -> None:
+        self._servoing = True
+        self._vs_p = self._shaper.p.copy()  # from the current target: no jump
+        self._vs_twist = np.zeros(6)
+        self._vs_last = None
+
+    def _end_servo(self) -> None:
+        """Hold where the servo left the target; the approach axis turns with the hand."""
+        if not self._servoing:
+            return
+        self._servoing = False
+        assert self.vision is not None
+        self.vision.stop()
+        for name in self._vs_signals:  # no servo, no servo signals (not the last ones held)
+            self._vs_signals[name] = math.nan
+        self._vs_twist = np.zeros(6)
+        self._shaper.reset(self._vs_p)
+        self._goal = self._vs_p.copy()
+        self._axis = rotate(self._q_hand, np.array([0.0, 0.0, 1.0]))
+        self._axis_xyz = tuple(self._axis.tolist())
+        self._pull = pulling_direction(self._q_hand)
+
+    def _servo_frame(self, frame: CameraFrame) -> None:
+        assert self.vision is not None
+        st = self.vision.update(frame)
+        self._vs_last = st
+        self._vs_twist = st.twist_world
+        sig = self._vs_signals
+        sig["vs_tracked"] = 1.0 if st.measured else 0.0
+        sig["vs_zncc"] = math.nan if st.track is None else st.track.correlation
+        cmd = st.command
+        if cmd is None:
+            return
+        cl, ff = cmd.twist_cl_cam, cmd.twist_ff_cam
+        sig["vs_error_m"] = cmd.error_norm
+        sig["vs_v_cl_mps"] = float(np.linalg.norm(cl[:3]))
+        sig["vs_w_cl_radps"] = float(np.linalg.norm(cl[3:]))
+        sig["vs_v_d_mps"] = float(np.linalg.norm(ff[:3]))
+        sig["vs_w_d_radps"] = float(np.linalg.norm(ff[3:]))
 
     def _place(self, obs: Observation, t: float) -> None:
         """H2R with a shelf: above the spot, lower until the shelf carries it, open, back off."""

@@ -513,6 +513,10 @@ class HomographyTracker:
             pyramid level before ECC (the template is cut from the blurred
             reference), an odd integer >= 1, px (1: no blur). OpenCV's own
             default is 5.
+        image_size: ``(width, height)`` of the frames to track in, px; ``None``:
+            the reference image's (a reference shot with the same camera). A
+            template from another source (an object's label texture) gives the
+            camera's size here.
 
     Attributes:
         corners_ref_uv: ``(4, 2)`` the roi's corner pixels in the reference
@@ -537,6 +541,7 @@ class HomographyTracker:
         min_correlation: float = 0.8,
         max_scale: float = 4.0,
         gauss_filt_size: int = 5,
+        image_size: tuple[int, int] | None = None,
     ) -> None:
         self._cv2 = _import_cv2()
         if not (_is_int(levels) and levels >= 1):
@@ -583,6 +588,9 @@ class HomographyTracker:
                 f"side inside the {w}x{h} reference image, got {roi!r}"
             )
         template = ref[y0 : y0 + rh, x0 : x0 + rw]
+        self._reference_gray = ref
+        self._patch_mask = np.zeros(ref.shape, np.uint8)
+        self._patch_mask[y0 : y0 + rh, x0 : x0 + rw] = 1
         span = float(ref.max() - ref.min())
         if not float(template.std()) > _MIN_TEMPLATE_STD * max(span, 1e-12):
             raise InputError(
@@ -605,7 +613,18 @@ class HomographyTracker:
             levels_used += 1
 
         self.roi: tuple[int, int, int, int] = (x0, y0, rw, rh)
-        self.image_shape: tuple[int, int] = (h, w)
+        if image_size is None:
+            image_size = (w, h)
+        if not (
+            isinstance(image_size, tuple | list)
+            and len(image_size) == 2
+            and all(_is_int(v) and v >= _MIN_TEMPLATE_SIDE_PX for v in image_size)
+        ):
+            raise ConfigError(
+                f"HomographyTracker.image_size: expected (width, height) integers >= "
+                f"{_MIN_TEMPLATE_SIDE_PX}, got {image_size!r}"
+            )
+        self.image_shape: tuple[int, int] = (int(image_size[1]), int(image_size[0]))
         self.levels = int(levels)
         self.levels_used = levels_used
         self.iterations = int(iterations)
@@ -658,6 +677,61 @@ class HomographyTracker:
             self._H = M / M[2, 2]
         self.n_lost = 0
 
+    def acquire(self, image: np.ndarray, H0: np.ndarray, *, search_px: int = 40) -> bool:
+        """Find the patch near a predicted homography ``H0`` and start the track there.
+
+        ECC converges from a few pixels off at its coarsest level; a start
+        predicted from elsewhere (a tracked hand) can be tens of pixels off.
+        This warps the template by ``H0`` into the image (its predicted
+        appearance), finds the translation within ``search_px`` that maximises
+        its normalised cross-correlation with ``image`` (``cv2.matchTemplate``,
+        ``TM_CCOEFF_NORMED``), restarts the track from ``H0`` shifted by it and
+        runs :meth:`track` on ``image``.
+
+        Returns:
+            True when that first track is good; otherwise the tracker is left
+            reset to the shifted ``H0`` (or ``H0``) and False is returned.
+
+        Raises:
+            InputError: a malformed ``H0`` or image (as :meth:`reset`, :meth:`track`).
+        """
+        cv2 = self._cv2
+        if not (_is_int(search_px) and search_px >= 0):
+            raise ConfigError(
+                f"HomographyTracker.acquire: search_px expected an integer >= 0, got {search_px!r}"
+            )
+        self.reset(H0)
+        img = self._gray("image", image)
+        if img.shape != self.image_shape:
+            raise InputError(
+                f"HomographyTracker.acquire: image expected {self.image_shape} (height, width "
+                f"of the tracker's image_size), got {img.shape}"
+            )
+        H = self._H
+        corners = features_from_homography(H, self.corners_ref_uv)
+        h, w = self.image_shape
+        x0, y0 = np.floor(corners.min(axis=0)).astype(int)
+        x1, y1 = np.ceil(corners.max(axis=0)).astype(int)
+        inner_x0, inner_y0 = max(x0, 0), max(y0, 0)
+        inner_x1, inner_y1 = min(x1, w - 1), min(y1, h - 1)
+        if search_px > 0 and inner_x1 - inner_x0 >= 8 and inner_y1 - inner_y0 >= 8:
+            # The predicted appearance of the patch, where H0 puts it, as a template.
+            warped = cv2.warpPerspective(self._reference_gray, H, (w, h), flags=cv2.INTER_LINEAR)
+            mask = cv2.warpPerspective(self._patch_mask, H, (w, h), flags=cv2.INTER_NEAREST)
+            ys, xs = np.nonzero(mask)
+            if xs.size > 64:
+                bx0, bx1, by0, by1 = xs.min(), xs.max(), ys.min(), ys.max()
+                patch = warped[by0 : by1 + 1, bx0 : bx1 + 1]
+                sx0, sy0 = max(bx0 - search_px, 0), max(by0 - search_px, 0)
+                sx1, sy1 = min(bx1 + search_px, w - 1), min(by1 + search_px, h - 1)
+                window = img[sy0 : sy1 + 1, sx0 : sx1 + 1]
+                if window.shape[0] >= patch.shape[0] and window.shape[1] >= patch.shape[1]:
+                    score = cv2.matchTemplate(window, patch, cv2.TM_CCOEFF_NORMED)
+                    _, _, _, (mx, my) = cv2.minMaxLoc(score)
+                    dx, dy = float(sx0 + mx - bx0), float(sy0 + my - by0)
+                    self._H = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy], [0.0, 0.0, 1.0]]) @ H
+        return self.track(image).ok
+
     # -- one frame
 
     def track(self, image: np.ndarray) -> TrackResult:
@@ -679,7 +753,7 @@ class HomographyTracker:
         if img.shape != self.image_shape:
             raise InputError(
                 f"HomographyTracker.track: image expected {self.image_shape} (height, width "
-                f"of the reference image), got {img.shape}"
+                f"of the tracker's image_size), got {img.shape}"
             )
         images = self._pyramid(img)
         H = self._H

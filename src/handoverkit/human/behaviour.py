@@ -133,10 +133,11 @@ rotation vector and ``mover_ang_speed_rad_s`` in norm, all by construction. The
 rotation turns the object about the grasp point (where the arm's rotational
 spring acts: the orientation target is followed with 5-20 N m/rad). A clock
 (:func:`mover_clock`) eases the motion in over ``mover_ramp_in_s`` and, once the
-person feels the partner take hold (its share below 0.9, or a pull: the felt
-half of the transfer's entry, whether or not it sees the partner's hand; the
-sight alone of a hand at the object, which also starts a transfer after
-``near_hold_s``, does not stop it: that hand may not have closed), slows it to a
+person feels the partner take hold with the partner's hand at the object (its
+share below 0.9, or a pull: the transfer's entry without its sight-only half;
+the sight alone of a hand at the object, which also starts a transfer after
+``near_hold_s``, does not stop it: that hand may not have closed; nor does the
+feel alone: its own arm's lag as the reach ends reads as a pull), slows it to a
 halt over ``mover_ramp_out_s``; from then on the object is held still where the
 motion left it (latched, even if the transfer aborts). Target, orientation and
 their velocities are continuous: the offset starts at zero with zero velocity,
@@ -1251,11 +1252,13 @@ class SimulatedHuman:
                 self._t_near = None
             seen_holding = self._t_near is not None and t - self._t_near >= pr.near_hold_s
             if self._mover_t0 is not None and self._mover_t_stop is None:
-                # A mover stops once it *feels* the partner take hold: the felt half of
-                # the transfer's entry, a share below 0.9 or a pull. Seeing the hand
-                # there is not enough (it may not have closed yet), nor needed (a hold
-                # is felt where it is not seen). Latched, whatever comes after.
-                if share < 0.9 or pulled:
+                # A mover stops once it *feels* the partner take hold while the
+                # partner's hand is at the object: the transfer's entry without its
+                # sight-only half, a share below 0.9 or a pull. Seeing the hand there
+                # is not enough (it may not have closed yet); feeling alone is not
+                # either: its own arm lags when its reach ends (a "pull" of 5 N for
+                # 0.1 s), which stopped some movers before anybody came. Latched.
+                if near and (share < 0.9 or pulled):
                     self._mover_t_stop = t
                 else:
                     # Nor does it hand the object over on sight while it moves it: that

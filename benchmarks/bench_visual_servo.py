@@ -10,7 +10,9 @@ and once without (``--no-ekf``), in one of two modes:
 ``track`` (default; the figure's experiment)
     ``eps_vs = 0``: the servo never declares the grasp location reached, so
     the robot keeps its camera on the moving object until the trial times out
-    (``--timeout``, default 12 s) and never grasps.
+    (``--timeout``, default 12 s) and never grasps; it servoes to 8 cm short of
+    the grasp (``standoff_m``), so its fingers never touch the object and the
+    person, feeling nothing, keeps moving it.
 ``h2r``
     the whole H2R of seed 004: servo, grasp, move back, hold. Reports success.
 
@@ -43,6 +45,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from handoverkit.workers import read_jsonl, run_jsonl, trial_seed
 
 ROLE = "receiver"
+TRACK_STANDOFF_M = 0.08  # track mode: the fingers stay this far short of the grasp
 
 
 def servo_stats(trial: Any, settle_s: float) -> dict[str, Any]:
@@ -88,6 +91,7 @@ def _trial(job: tuple[str, bool, int, int, float, float, str, str]) -> dict[str,
     vision: dict[str, Any] = {"use_ekf": ekf}
     if mode == "track":
         vision["servo"] = {"eps_vs": 0.0}
+        vision["standoff_m"] = TRACK_STANDOFF_M
     overrides = {
         "seed": seed,
         "controller": "haptic-fsm",

@@ -215,6 +215,7 @@ def test_defaults_and_bad_params():
     assert p.servo == VisualServoParams() and p.use_ekf is True
     assert (p.roi_margin, p.plane_outlier_m, p.min_plane_points) == (0.15, 0.005, 6)
     assert (p.lost_after_s, p.max_speed_mps, p.max_rate_radps) == (0.3, 0.3, 1.0)
+    assert (p.search_px, p.standoff_m, p.min_correlation) == (40, 0.0, 0.75)
     for bad in (
         {"roi_margin": 0.6},
         {"use_ekf": 1},
@@ -289,3 +290,11 @@ def test_haptic_fsm_vision_needs_a_textured_face():
 
     with pytest.raises(ConfigError, match="textured planar face"):
         HapticFsmController(_fsm_context(Role.RECEIVER, OBJECTS["bottle"]))
+
+
+def test_a_standoff_servoes_short_of_the_grasp_along_the_approach():
+    near, far = _servo(), _servo(standoff_m=0.08)
+    # The approach axis is the camera's optical axis: the face is 8 cm farther.
+    np.testing.assert_allclose(far.s_target - near.s_target, [[0.0, 0.0, 0.08]] * 4, atol=1e-12)
+    with pytest.raises(ConfigError):
+        FaceServoParams(standoff_m=-0.01)

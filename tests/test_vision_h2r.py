@@ -127,3 +127,28 @@ def test_h2r_with_vision_servoes_onto_a_moving_box_and_takes_it(gl, tmp_path):
     lag = np.asarray(stamps.t) - np.asarray(stamps.values, dtype=float)[:, 0]
     np.testing.assert_allclose(lag, 1.0 / 60.0, atol=1.5e-3)
     assert (tmp_path / "visual_servo.png").stat().st_size > 10_000
+
+
+def test_the_video_shows_the_eye_in_hand_view_in_its_corner(gl, tmp_path):
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    from handoverkit.sim.render import render_video
+
+    world = build_world(
+        build_config(RunOptions(scenario="h2r", overrides={"object": "box-large", "vision": True}))
+    )
+    sc = world.scene
+    frames = [(0.0, sc.data.qpos.copy())] * 3
+    paths = {}
+    for name, inset in (("plain", None), ("inset", "robot/eye_in_hand")):
+        path, note = render_video(sc, frames, tmp_path / f"{name}.mp4", inset_camera=inset)
+        assert path is not None, note
+        reader = imageio_ffmpeg.read_frames(str(path))
+        w, h = next(reader)["size"]
+        paths[name] = np.frombuffer(next(reader), np.uint8).reshape(h, w, 3).astype(float)
+    diff = np.abs(paths["inset"] - paths["plain"]).mean(axis=2)
+    k = DEFAULT_EYE_IN_HAND.intrinsics
+    corner = diff[8 : 8 + k.height, -k.width - 8 : -8]
+    assert corner.mean() > 20  # the camera's view replaced the scene there
+    assert diff[h // 2 :, : w // 2].mean() < 2  # and nowhere else
+    path, note = render_video(sc, frames, tmp_path / "x.mp4", inset_camera="nope")
+    assert path is None and "nope" in note

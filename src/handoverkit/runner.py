@@ -270,7 +270,15 @@ def _run_world(config: ScenarioConfig, out_dir: Path | None, options: RunOptions
         if options.video:
             from handoverkit.sim.render import render_video
 
-            path, note = render_video(scene, res.frames, out_dir / "trial.mp4")
+            from handoverkit.sim.bodies import RobotBody
+
+            cams = [
+                b.camera_name
+                for b in scene.bodies.values()
+                if isinstance(b, RobotBody) and b.camera_name is not None
+            ]
+            inset = cams[0] if cams else None  # the eye-in-hand view in the corner
+            path, note = render_video(scene, res.frames, out_dir / "trial.mp4", inset_camera=inset)
             if path is not None:
                 result.files["video"] = path
             if note:

@@ -83,6 +83,10 @@ class FaceServoParams:
         max_rate_radps: the commanded angular rate is clipped to this, rad/s.
         tracker_levels: pyramid levels of the homography tracker.
         min_correlation: the tracker's lowest accepted ZNCC.
+        standoff_m: servo to this far behind the grasp along the approach
+            axis (the TCP's ``+z``), m; 0: onto the grasp itself. A tracking
+            experiment (seed 004 Fig. 6) keeps the fingers off the object so
+            the person never feels the robot and keeps moving it.
         search_px: :meth:`FaceServo.start` looks for the face this far (px)
             around where the prediction puts it
             (:meth:`~handoverkit.perception.homography.HomographyTracker.acquire`):
@@ -100,6 +104,7 @@ class FaceServoParams:
     tracker_levels: int = 3
     min_correlation: float = 0.75
     search_px: int = 40
+    standoff_m: float = 0.0
 
     def __post_init__(self) -> None:
         owner = "FaceServoParams"
@@ -114,6 +119,7 @@ class FaceServoParams:
             ("max_speed_mps", 1e-6, math.inf),
             ("max_rate_radps", 1e-6, math.inf),
             ("min_correlation", 0.0, 0.999),
+            ("standoff_m", 0.0, 0.5),
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not (
@@ -190,7 +196,7 @@ class FaceServo:
         R_tcp_cam = matrix_from_quat(camera.q_tcp_cam)
         self._p_cam_tcp = -(R_tcp_cam.T @ camera.p_tcp_cam)  # the TCP in camera coordinates
         R_obj_tcp = matrix_from_quat(check_unit_quat(q_obj_tcp, "FaceServo.q_obj_tcp"))
-        p_obj_tcp = np.asarray(p_obj_tcp, dtype=float)
+        p_obj_tcp = np.asarray(p_obj_tcp, dtype=float) - R_obj_tcp[:, 2] * self.params.standoff_m
         R_obj_cam = R_obj_tcp @ R_tcp_cam
         p_obj_cam = p_obj_tcp + R_obj_tcp @ camera.p_tcp_cam
         R_cam_obj = R_obj_cam.T

@@ -30,8 +30,14 @@ def render_video(
     width: int = 960,
     height: int = 540,
     camera: str = "side",
+    inset_camera: str | None = None,
 ) -> tuple[Path | None, str]:
     """Render ``frames`` (``(t, qpos)`` pairs) of ``scene`` to an MP4 at ``path``.
+
+    With ``inset_camera`` (a robot's eye-in-hand camera, ``"robot/eye_in_hand"``)
+    its view of the same state is drawn in the top-right corner at its own
+    resolution (noise-free: what the camera sees, not the frame the controller
+    got), framed in white.
 
     Returns:
         ``(path, "")`` on success, or ``(None, reason)`` when there is no GL
@@ -49,8 +55,18 @@ def render_video(
     os.environ.setdefault("MUJOCO_GL", "egl")
     m = scene.model
     d = mujoco.MjData(m)
+    inset = None
     try:
         renderer = mujoco.Renderer(m, height=height, width=width)
+        if inset_camera is not None:
+            cid = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, inset_camera))
+            if cid < 0:
+                renderer.close()
+                return None, f"video skipped: no camera {inset_camera!r} in the scene"
+            iw, ih = (int(v) for v in m.cam_resolution[cid])
+            if not (0 < iw < width and 0 < ih < height):
+                iw, ih = width // 3, height // 3
+            inset = mujoco.Renderer(m, height=ih, width=iw)
     except Exception as exc:  # no GL context: EGL/OSMesa missing, no display
         reason = f"{type(exc).__name__}: {exc}"
         return None, f"video skipped: no OpenGL context ({reason}); try MUJOCO_GL=egl"
@@ -65,7 +81,15 @@ def render_video(
             d.qpos[:] = qpos
             mujoco.mj_forward(m, d)
             renderer.update_scene(d, camera=camera)
-            writer.send(np.ascontiguousarray(renderer.render()))
+            image = renderer.render()
+            if inset is not None:
+                inset.update_scene(d, camera=inset_camera)
+                view = inset.render()
+                image = image.copy()
+                h, w = view.shape[:2]
+                image[6 : 6 + h + 4, width - w - 10 : width - 6] = 255  # the frame
+                image[8 : 8 + h, width - w - 8 : width - 8] = view
+            writer.send(np.ascontiguousarray(image))
         writer.close()
         os.replace(tmp, path)
     except Exception as exc:
@@ -73,4 +97,6 @@ def render_video(
         return None, f"video skipped: rendering failed ({type(exc).__name__}: {exc})"
     finally:
         renderer.close()
+        if inset is not None:
+            inset.close()
     return path, ""

@@ -10,6 +10,7 @@ time.
 from __future__ import annotations
 
 import json
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -242,3 +243,52 @@ def test_run_on_the_robot_reads_the_wrist_wrench_from_a_net_ft_box(server, tmp_p
     assert "--ft-calibration" in capsys.readouterr().err
     assert main(["run", "r2h", "--ft", "netft://1.2.3.4"]) != 0  # no robot
     assert "only with --robot" in capsys.readouterr().err
+
+
+def test_a_controller_on_the_robot_reaches_toward_the_tracked_partner(server):
+    """threshold as giver: calibrates, sees the partner's hand over UDP, approaches it."""
+    import threading
+
+    from handoverkit.hardware.franka import RobotController
+    from handoverkit.hardware.tracker import PoseSender, UdpPoseSource
+
+    party = RobotController("threshold", Role.GIVER)
+    stop = threading.Event()
+    with UdpPoseSource("127.0.0.1", 0) as tracker:
+        start: list[np.ndarray] = []
+
+        def partner(t: float):
+            return tracker(t)
+
+        def send() -> None:
+            with PoseSender("127.0.0.1", tracker.port) as tx:
+                while not stop.is_set():
+                    if start:  # a still hand 35 cm in front of the TCP, base frame
+                        tx.send(start[0] + np.array([0.35, 0.0, 0.0]), [1.0, 0.0, 0.0, 0.0])
+                    time.sleep(1.0 / 120.0)
+
+        class Recorder:
+            role = Role.GIVER
+
+            def reset(self, obs):
+                start.append(obs.p_world_ee.copy())
+                party.reset(obs)
+
+            def step(self, obs):
+                return party.step(obs)
+
+        th = threading.Thread(target=send, daemon=True)
+        th.start()
+        try:
+            run = run_franka(Recorder(), server, duration_s=3.0, partner_source=partner)
+        finally:
+            stop.set()
+            th.join()
+    assert run.stats["stopped_by"] == "duration", run.stats
+    assert tracker.received > 100
+    p = np.asarray(run.trial.series("/giver/ee/pose").values)[:, :3]
+    moved = p[-1] - start[0]
+    # It stops 0.1 m short of the predicted handover point: about 25 cm toward the hand.
+    assert moved[0] > 0.15 and abs(moved[1]) < 0.03, moved
+    phases = run.trial.series("/giver/phase").values
+    assert "approach" in phases

@@ -103,6 +103,15 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
         "stiffness frame K, instead of libfranka's estimate; needs --ft-calibration",
     )  # fmt: skip
     p.add_argument(
+        "--tracker", default=None, metavar="udp://HOST:PORT",
+        help="--robot: listen there for the partner's hand poses (robot base frame; the "
+        "datagram is documented in handoverkit.hardware.tracker)",
+    )  # fmt: skip
+    p.add_argument(
+        "--tracker-latency", type=float, default=0.01, metavar="S",
+        help="--tracker: the tracker's capture-to-arrival delay, s",
+    )  # fmt: skip
+    p.add_argument(
         "--ft-calibration", type=Path, default=None, metavar="FILE",
         help="--ft: the box's netftapi2.xml (save it from http://HOST/netftapi2.xml)",
     )  # fmt: skip
@@ -283,9 +292,10 @@ def build_parser() -> argparse.ArgumentParser:
 def _cmd_run(args: argparse.Namespace) -> int:
     if args.robot is not None:
         return _run_on_robot(args)
-    for flag, value in (("--ft", args.ft), ("--ft-calibration", args.ft_calibration)):
+    for flag, value in (("--ft", args.ft), ("--ft-calibration", args.ft_calibration),
+                        ("--tracker", args.tracker)):  # fmt: skip
         if value is not None:
-            raise ConfigError(f"{flag}: only with --robot (a real wrist sensor)")
+            raise ConfigError(f"{flag}: only with --robot (a real sensor)")
     from handoverkit.runner import RunOptions, run, summary_table
 
     controller_params: dict[str, Any] = {}
@@ -371,12 +381,21 @@ def _run_on_robot(args: argparse.Namespace) -> int:
             wrench_source = stack.enter_context(
                 NetFTSource.from_calibration(ft_host, calibration, port=ft_port)
             )
+        partner_source = None
+        if args.tracker is not None:
+            from handoverkit.hardware.tracker import UdpPoseSource, parse_tracker_url
+
+            tr_host, tr_port = parse_tracker_url(args.tracker)
+            partner_source = stack.enter_context(
+                UdpPoseSource(tr_host, tr_port, latency_s=args.tracker_latency)
+            )
         run = run_franka(
             party,
             host,
             params=FrankaParams(dry_run=args.dry_run),
             duration_s=args.seconds,
             wrench_source=wrench_source,
+            partner_source=partner_source,
         )
     if args.out is not None:
         write_trial(run.trial, args.out / "trial.mcap")

@@ -268,9 +268,8 @@ def _run_world(config: ScenarioConfig, out_dir: Path | None, options: RunOptions
                 res.trial, out_dir / "visual_servo.png", servoed[0], eps_vs_m=eps
             )
         if options.video:
-            from handoverkit.sim.render import render_video
-
             from handoverkit.sim.bodies import RobotBody
+            from handoverkit.sim.render import render_video
 
             cams = [
                 b.camera_name

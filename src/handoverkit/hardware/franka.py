@@ -552,6 +552,7 @@ def run_franka(
     params: FrankaParams | None = None,
     duration_s: float = 10.0,
     go_at_s: float | None = 0.5,
+    calibrate_at_s: float | None = 0.0,
     wrench_source: Any | None = None,
     partner_source: Callable[[float], TrackedPose | None] | None = None,
     stop_when: Callable[[Command], bool] | None = None,
@@ -564,6 +565,11 @@ def run_franka(
         params: settings; ``None``: :class:`FrankaParams` defaults.
         duration_s: longest run, s of robot time.
         go_at_s: when the ``"go"`` cue is given, s; ``None``: never.
+        calibrate_at_s: when the ``"calibrate"`` cue is given, s (the robot
+            holds still from then to ``"go"`` while a controller tares its
+            wrist sensor, seed 000 VI-2, as the simulation's 0.5 s
+            calibration); ``None``: never (a controller that needs it then
+            never estimates its load share).
         wrench_source: an external F/T sensor
             (:class:`~handoverkit.hardware.ft.WrenchSource`); ``None``:
             libfranka's estimate.
@@ -612,7 +618,7 @@ def run_franka(
         obs = franka_observation(0.0, arrays, gripper_width_m=_width(gripper))
         party.reset(obs)
         impedance.reset(q_joints=arrays.q, tau_prev=np.zeros(7))
-        go_sent, phase = False, None
+        go_sent, cal_sent, phase = False, False, None
         while True:
             state, period = control.readOnce()
             t_read = time.perf_counter()
@@ -628,8 +634,10 @@ def run_franka(
                 if sample is not None:
                     wrench = sample.wrench
             cues: tuple[str, ...] = ()
+            if calibrate_at_s is not None and not cal_sent and t >= calibrate_at_s:
+                cues, cal_sent = ("calibrate",), True
             if go_at_s is not None and not go_sent and t >= go_at_s:
-                cues, go_sent = ("go",), True
+                cues, go_sent = (*cues, "go"), True
             obs = franka_observation(
                 t,
                 arrays,

@@ -98,6 +98,11 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     p.add_argument("--seconds", type=float, default=10.0, help="--robot: how long to run, s")
     p.add_argument(
+        "--joint-limits", choices=["fr3", "panda"], default="fr3",
+        help="--robot: the arm's joint limits for the safety stop ('panda': the simulated "
+        "arm behind 'handoverkit serve')",
+    )  # fmt: skip
+    p.add_argument(
         "--ft", default=None, metavar="netft://HOST[:PORT]",
         help="--robot: the wrist wrench from an ATI Net F/T box (RDT over UDP) mounted in the "
         "stiffness frame K, instead of libfranka's estimate; needs --ft-calibration",
@@ -272,6 +277,76 @@ def _add_list(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_list)
 
 
+def _add_serve(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "serve",
+        help="serve the simulated handover world over the libfranka protocol",
+        description=(
+            "Run one simulated r2h or h2r trial (the MuJoCo world, the simulated person, "
+            "every sensor) whose robot is driven by a libfranka client on HOST (ports 1337 "
+            "and 1338), in lockstep: 'handoverkit run r2h --robot libfranka://HOST "
+            "--joint-limits panda' or any FR3 program. The partner's tracked hand goes to "
+            "--tracker-to as the UDP pose datagram of handoverkit.hardware.tracker. Writes "
+            "DIR/trial.mcap and DIR/metrics.json when the trial ends (needs franky-sim)."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("scenario", choices=["r2h", "h2r"], help="the pairing served")
+    p.add_argument("--host", default="127.0.0.1", help="the address to serve on")
+    p.add_argument("--object", dest="object_name", default=None, help="object name")
+    p.add_argument("--seed", type=int, default=None, help="trial seed")
+    p.add_argument("--human-profile", default=None, help="simulated human profile name")
+    p.add_argument("--timeout", type=float, default=None, help="trial timeout, s")
+    p.add_argument(
+        "--tracker-to", default=None, metavar="HOST:PORT",
+        help="send the partner's tracked hand there (the client's --tracker)",
+    )  # fmt: skip
+    p.add_argument("--out", type=Path, default=None, help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_serve)
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from handoverkit.metrics import compute_metrics
+    from handoverkit.runner import RunOptions, build_config, write_json_atomic
+    from handoverkit.sim.serve import serve_world
+
+    overrides = {
+        "object": args.object_name,
+        "seed": args.seed,
+        "human_profile": args.human_profile,
+        "timeout_s": args.timeout,
+    }
+    config = build_config(
+        RunOptions(
+            scenario=args.scenario,
+            overrides={k: v for k, v in overrides.items() if v is not None},
+        )
+    )
+    tracker_to = None
+    if args.tracker_to is not None:
+        host, _, port = args.tracker_to.rpartition(":")
+        if not host or not port.isdigit():
+            raise ConfigError(f"--tracker-to: expected HOST:PORT, got {args.tracker_to!r}")
+        tracker_to = (host, int(port))
+    res = serve_world(
+        config,
+        args.host,
+        tracker_to=tracker_to,
+        on_ready=lambda h: print(f"serving {args.scenario} on libfranka://{h}", flush=True),
+        progress=not args.quiet,
+    )
+    metrics = compute_metrics(res.trial)
+    if args.out is not None:
+        from handoverkit.recording import write_trial
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_trial(res.trial, args.out / "trial.mcap")
+        write_json_atomic(metrics, args.out / "metrics.json")
+    print(json.dumps({k: metrics.get(k) for k in ("success", "failure", "total_time_s")}))
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``handoverkit`` command."""
     parser = argparse.ArgumentParser(
@@ -280,8 +355,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"handoverkit {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="{run,bench,demos,learn,list}")
+    sub = parser.add_subparsers(dest="command", metavar="{run,serve,bench,demos,learn,list}")
     _add_run(sub)
+    _add_serve(sub)
     _add_bench(sub)
     _add_demos(sub)
     _add_learn(sub)
@@ -392,7 +468,7 @@ def _run_on_robot(args: argparse.Namespace) -> int:
         run = run_franka(
             party,
             host,
-            params=FrankaParams(dry_run=args.dry_run),
+            params=FrankaParams(dry_run=args.dry_run, joint_limits=args.joint_limits),
             duration_s=args.seconds,
             wrench_source=wrench_source,
             partner_source=partner_source,

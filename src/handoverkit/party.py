@@ -183,6 +183,11 @@ class Command:
         wrench_ff: feed-forward wrench on the end effector, ``(6,)``, N, N m
             (e.g. ``alpha * m_o * g`` to carry a share of the object's weight).
         grip_force_N: desired grip (squeeze) force of the hand; 0 opens it.
+        joint_torque: joint torques ``(n,)``, N m, that replace the Cartesian
+            law: the arm gets them plus its own gravity compensation, as a
+            Franka takes torques from libfranka (a torque-level controller,
+            such as a remote one behind the libfranka protocol,
+            :mod:`handoverkit.sim.serve`); ``None``: the impedance law above.
         phase: a short name of the controller's current phase or state, for
             recordings and plots.
         signals: named scalar estimator outputs for the recorder
@@ -196,6 +201,7 @@ class Command:
     damping: np.ndarray | None = None
     wrench_ff: np.ndarray = field(default_factory=lambda: np.zeros(6))
     grip_force_N: float = 0.0
+    joint_torque: np.ndarray | None = None
     phase: str = ""
     signals: dict[str, float] = field(default_factory=dict)
 

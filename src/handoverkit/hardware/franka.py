@@ -89,6 +89,7 @@ __all__ = [
     "FR3_JOINT_MAX_RAD",
     "FR3_JOINT_MIN_RAD",
     "FR3_TORQUE_LIMITS_NM",
+    "JOINT_LIMITS",
     "FrankaParams",
     "FrankaRun",
     "GripperWorker",
@@ -106,6 +107,17 @@ __all__ = [
 FR3_JOINT_MIN_RAD = (-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159)
 """FR3 joint position limits, lower, rad (Franka's FR3 datasheet)."""
 FR3_JOINT_MAX_RAD = (2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159)
+
+JOINT_LIMITS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    "fr3": (FR3_JOINT_MIN_RAD, FR3_JOINT_MAX_RAD),
+    # Franka's Panda datasheet; also the simulated arm's (sim/panda.py), which is
+    # what ``handoverkit serve`` puts behind the protocol.
+    "panda": (
+        (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973),
+        (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973),
+    ),
+}
+"""Joint position limits by arm, ``(lower, upper)``, rad (:attr:`FrankaParams.joint_limits`)."""
 """FR3 joint position limits, upper, rad."""
 FR3_TORQUE_LIMITS_NM = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 """FR3 joint torque limits, N m."""
@@ -153,6 +165,9 @@ class FrankaParams:
         max_torque_rate_Nm_s: limit on each commanded torque's rate, N m/s,
             below libfranka's 1000 N m/s reflex.
         joint_margin_rad: stop when a joint is this close to its limit, rad.
+        joint_limits: whose limits those are: ``"fr3"`` (the robot libfranka
+            0.21 drives) or ``"panda"`` (the simulated arm behind
+            ``handoverkit serve``; :data:`JOINT_LIMITS`).
         workspace_min_m, workspace_max_m: the box the TCP must stay in, world
             (robot base) frame, m.
         impedance: the impedance law's gains (its torque limits and rate are
@@ -166,6 +181,7 @@ class FrankaParams:
     dry_run: bool = False
     max_torque_rate_Nm_s: float = 900.0  # N m/s
     joint_margin_rad: float = 0.05  # rad
+    joint_limits: str = "fr3"
     workspace_min_m: tuple[float, float, float] = (0.2, -0.6, 0.05)  # m
     workspace_max_m: tuple[float, float, float] = (0.9, 0.6, 1.0)  # m
     impedance: ImpedanceParams = field(default_factory=ImpedanceParams)
@@ -177,6 +193,11 @@ class FrankaParams:
         if self.realtime not in ("ignore", "enforce"):
             raise ConfigError(
                 f"FrankaParams.realtime: expected 'ignore' or 'enforce', got {self.realtime!r}"
+            )
+        if self.joint_limits not in JOINT_LIMITS:
+            raise ConfigError(
+                f"FrankaParams.joint_limits: expected one of {sorted(JOINT_LIMITS)}, "
+                f"got {self.joint_limits!r}"
             )
         rate = self.max_torque_rate_Nm_s
         if not (isinstance(rate, int | float) and 0.0 < rate < LIBFRANKA_TORQUE_RATE_REFLEX_NM_S):
@@ -296,13 +317,14 @@ def franka_observation(
 def check_safety(arrays: RobotArrays, params: FrankaParams) -> None:
     """Raise :class:`SafetyStop` when a joint is near its limit or the TCP is out of its box."""
     m = params.joint_margin_rad
-    lo, hi = np.asarray(FR3_JOINT_MIN_RAD) + m, np.asarray(FR3_JOINT_MAX_RAD) - m
+    q_min, q_max = JOINT_LIMITS[params.joint_limits]
+    lo, hi = np.asarray(q_min) + m, np.asarray(q_max) - m
     bad = np.flatnonzero((arrays.q < lo) | (arrays.q > hi))
     if bad.size:
         j = int(bad[0])
         raise SafetyStop(
             f"joint {j + 1} at {arrays.q[j]:.4f} rad, within {m} rad of its limits "
-            f"[{FR3_JOINT_MIN_RAD[j]}, {FR3_JOINT_MAX_RAD[j]}]"
+            f"[{q_min[j]}, {q_max[j]}]"
         )
     p = arrays.p_ee
     if np.any(p < np.asarray(params.workspace_min_m)) or np.any(
@@ -552,7 +574,7 @@ def run_franka(
     params: FrankaParams | None = None,
     duration_s: float = 10.0,
     go_at_s: float | None = 0.5,
-    calibrate_at_s: float | None = 0.0,
+    calibrate_at_s: float | None = 0.2,
     wrench_source: Any | None = None,
     partner_source: Callable[[float], TrackedPose | None] | None = None,
     stop_when: Callable[[Command], bool] | None = None,
@@ -619,10 +641,17 @@ def run_franka(
         party.reset(obs)
         impedance.reset(q_joints=arrays.q, tau_prev=np.zeros(7))
         go_sent, cal_sent, phase = False, False, None
+        first = True
         while True:
-            state, period = control.readOnce()
-            t_read = time.perf_counter()
-            dt = float(period.to_sec())
+            # The first cycle answers the state the party was reset on: every state
+            # read gets its command (a lockstep server, handoverkit serve, needs it;
+            # a robot sends the next state 1 ms later either way).
+            if first:
+                first, t_read, dt = False, time.perf_counter(), 0.0
+            else:
+                state, period = control.readOnce()
+                t_read = time.perf_counter()
+                dt = float(period.to_sec())
             t += dt
             stats["cycles"] += 1
             stats["late_cycles"] += max(round(dt * 1000.0) - 1, 0)

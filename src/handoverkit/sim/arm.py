@@ -699,6 +699,31 @@ class Arm:
         """
         return self.data.qfrc_bias[self._dadr].copy()
 
+    def gravity(self) -> np.ndarray:
+        """Gravity torques on the arm dofs at the current configuration, ``(n,)``, N m.
+
+        ``-sum_b J_b^T m_b g`` over the bodies of the arm's tree (links, hand,
+        fingers), ``J_b`` the Jacobian of body ``b``'s centre of mass: what a
+        robot that compensates gravity itself (a Franka under libfranka)
+        adds to the torques it is sent. :meth:`bias` less the Coriolis terms;
+        equal to it at rest (tested). Needs the kinematics of this tick
+        (``mj_step1`` or ``mj_forward`` has run).
+        """
+        m, d = self.model, self.data
+        if not hasattr(self, "_grav_bodies"):
+            root = int(m.body_rootid[self._hand_body])
+            self._grav_bodies = [b for b in range(m.nbody) if int(m.body_rootid[b]) == root]
+            self._grav_jac = np.zeros((3, m.nv))
+        g = np.asarray(m.opt.gravity, dtype=float)
+        tau = np.zeros(m.nv)
+        jac = self._grav_jac
+        for b in self._grav_bodies:
+            mass = float(m.body_mass[b])
+            if mass > 0.0:
+                mujoco.mj_jacBodyCom(m, d, jac, None, b)
+                tau -= mass * (g @ jac)
+        return tau[self._dadr].copy()
+
     def read_state(self) -> ArmState:
         """Everything the control law reads this tick, in one call (no allocation).
 

@@ -315,9 +315,12 @@ class RobotBody:
         # tick does not change between a party's step and the actuation).
         s = self._state if self._state_fresh and self._state is not None else arm.read_state()
         self._state_fresh = False
-        tau = self.impedance.torque(
-            s.J, s.twist_tcp, s.p_world_tcp, s.q_world_tcp, cmd, s.bias, s.M, s.q, s.dq
-        )
+        if cmd.joint_torque is not None:  # a torque-level controller; the arm adds gravity
+            tau = cmd.joint_torque + arm.gravity()
+        else:
+            tau = self.impedance.torque(
+                s.J, s.twist_tcp, s.p_world_tcp, s.q_world_tcp, cmd, s.bias, s.M, s.q, s.dq
+            )
         self.tau = arm.set_torque(tau)
         if self._grip_tick == 0:
             self.grip_force_held_N = cmd.grip_force_N

@@ -266,6 +266,7 @@ def test_haptic_fsm_with_a_camera_servoes_as_receiver_and_waits_for_the_sign():
 
     p = HapticFsmParams()
     assert (p.h2r_sign, p.r2h_sign, p.level_rate_radps) == ("turn left", "turn right", 0.5)
+    assert p.vision_pregrasp_m == 0.12
     assert p.vision == FaceServoParams()
     receiver = HapticFsmController(_fsm_context(Role.RECEIVER))
     assert isinstance(receiver.vision, FaceServo)

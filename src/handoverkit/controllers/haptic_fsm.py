@@ -169,6 +169,12 @@ class HapticFsmParams:
         h2r_sign: the hand sign that starts H2R when the cue comes from the
             camera (seed 004 III: "turn left").
         r2h_sign: the hand sign that starts R2H (seed 004 III: "turn right").
+        vision_pregrasp_m: with the camera, the pre-grasp from which the servo
+            starts stands this far back along the approach axis, m: farther
+            than ``pregrasp_m``, because a person moves the object by a few cm
+            while it waits (a nearer pre-grasp, aimed at the tracked hand, put
+            the open fingers into a moving box) and the camera must see the
+            face, not the fingers reach it.
         level_rate_radps: after a visually servoed grasp (the hand turned with
             the object) the hand turns back to its start orientation at this
             rate while it carries the object away, rad/s.
@@ -195,6 +201,7 @@ class HapticFsmParams:
     contact_loss_hold_s: float = 0.1
     stiffness: tuple[float, ...] = (600.0, 600.0, 600.0, 30.0, 30.0, 30.0)
     vision: FaceServoParams = field(default_factory=FaceServoParams)
+    vision_pregrasp_m: float = 0.12
     h2r_sign: str = "turn left"
     r2h_sign: str = "turn right"
     level_rate_radps: float = 0.5
@@ -230,6 +237,7 @@ class HapticFsmParams:
             "lift_m",
             "move_back_m",
             "place_clearance_m",
+            "vision_pregrasp_m",
             "retract_delay_s",
             "contact_loss_hold_s",
         ):
@@ -810,7 +818,7 @@ class HapticFsmController:
             g = self._grasp_point()
             if g is None:
                 return
-            self._goal = self._along(g, -p.pregrasp_m)
+            self._goal = self._along(g, -p.vision_pregrasp_m)
             near = _dist(obs.p_world_ee.tolist(), self._goal.tolist()) < _VS_START_DISTANCE_M
             hand = obs.partner
             presented = (

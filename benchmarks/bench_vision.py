@@ -8,7 +8,11 @@
   under 16 ms a frame, one camera period at 60 Hz);
 * ``ekf``: one :meth:`handoverkit.control.visual_servo.VisualServoEKF.update`
   for N = 4 points (target: under 200 us), and one
-  :meth:`~handoverkit.control.visual_servo.VisualServoController.step`.
+  :meth:`~handoverkit.control.visual_servo.VisualServoController.step`;
+* ``face servo``: one :meth:`handoverkit.controllers.vision.FaceServo.update`,
+  what haptic-fsm does with each camera frame in a ``--vision`` run (track the
+  box's face from its texture, fit the depth plane, the servo step), on exact
+  synthetic frames of ``box-large`` 16 cm from the camera moving 1 mm a frame.
 
 Prints the median and the range of the rounds' medians (wall clock,
 ``perf_counter``); OpenCV's own threads are left as they are. Needs
@@ -84,19 +88,57 @@ def time_ekf(n: int = 400) -> tuple[float, float]:
     return statistics.median(t_ekf) * 1e6, statistics.median(t_ctrl) * 1e6
 
 
+def time_face_servo(n: int = 120) -> float:
+    """Median FaceServo.update, ms, on synthetic frames of a box moving 1 mm a frame."""
+    import cv2
+
+    from handoverkit.controllers.vision import FaceServo
+    from handoverkit.objects import OBJECTS
+    from handoverkit.party import CameraFrame
+    from handoverkit.perception.textures import textured_face
+    from handoverkit.scenario import DEFAULT_EYE_IN_HAND as cam
+    from handoverkit.spatial import quat_from_matrix
+
+    box = OBJECTS["box-large"]
+    face = textured_face(box)
+    tex = face.texture()
+    q_obj_tcp = quat_from_matrix(np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]]))
+    servo = FaceServo(cam, face, np.asarray(box.grasp_offset_receiver), q_obj_tcp)
+    k = cam.intrinsics
+    R_cam_obj = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+    u, v = np.meshgrid(np.arange(k.width), np.arange(k.height))
+    times = []
+    for i in range(n):
+        p = np.array([0.001 * i, 0.0, 0.22]) - R_cam_obj @ face.centre  # camera = world
+        H = face.homography_to_camera(k.K, R_cam_obj, p)
+        rgb = cv2.warpPerspective(tex, H, (k.width, k.height), borderValue=(90, 90, 90))
+        nrm, c = R_cam_obj @ face.normal, R_cam_obj @ face.centre + p
+        z = (nrm @ c) / (((u - k.cx) / k.fx) * nrm[0] + ((v - k.cy) / k.fy) * nrm[1] + nrm[2])
+        frame = CameraFrame(
+            i / 60.0, rgb, z.astype(np.float32), np.zeros(3), np.array([1.0, 0, 0, 0])
+        )
+        if i == 0:
+            assert servo.start(frame, p, quat_from_matrix(R_cam_obj))
+        t0 = time.perf_counter()
+        servo.update(frame)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e3
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=50)
     ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args()
     seq = frames(args.frames)
-    track, ekf, ctrl = [], [], []
+    track, ekf, ctrl, face = [], [], [], []
     for _ in range(args.rounds):
         ms, ok = time_track(seq)
         track.append(ms)
         e, c = time_ekf()
         ekf.append(e)
         ctrl.append(c)
+        face.append(time_face_servo())
 
     def fmt(xs: list[float], unit: str) -> str:
         return f"{statistics.median(xs):.1f} {unit} [{min(xs):.1f}-{max(xs):.1f}]"
@@ -105,6 +147,7 @@ def main() -> None:
           f"tracked {ok}/{args.frames}")  # fmt: skip
     print(f"VisualServoEKF.update, N = 4:          {fmt(ekf, 'us')}")
     print(f"VisualServoController.step, N = 4:     {fmt(ctrl, 'us')}")
+    print(f"FaceServo.update, one camera frame:    {fmt(face, 'ms')}")
 
 
 if __name__ == "__main__":

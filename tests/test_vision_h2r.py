@@ -11,6 +11,7 @@ move back, hold.
 
 from __future__ import annotations
 
+import json
 import math
 
 import mujoco
@@ -19,7 +20,7 @@ import pytest
 
 from handoverkit.errors import NotAvailableError
 from handoverkit.objects import OBJECTS
-from handoverkit.runner import RunOptions, build_config, build_world, run
+from handoverkit.runner import RunOptions, build_config, build_world
 from handoverkit.scenario import DEFAULT_EYE_IN_HAND
 from handoverkit.spatial import matrix_from_quat, quat_from_axis_angle, quat_mul, rotate
 
@@ -95,18 +96,18 @@ def test_tracking_a_rendered_moving_box_keeps_its_corners_within_a_pixel(gl):
     assert max(errors) < 1.0, errors  # px, every corner of every frame
 
 
-def test_h2r_with_vision_servoes_onto_a_moving_box_and_takes_it(gl, tmp_path):
-    overrides = {
-        "controller": "haptic-fsm",
-        "object": "box-large",
-        "human_profile": "mover",
-        "vision": True,
-        "seed": 0,
-        "timeout_s": 15.0,
-    }
-    res = run(RunOptions(scenario="h2r", overrides=overrides, out_dir=tmp_path, progress=False))
-    assert res.metrics["success"], res.metrics.get("failure")
-    trial = res.trial
+def test_h2r_with_vision_servoes_onto_a_moving_box_and_takes_it(gl, tmp_path, capsys):
+    """The issue's command: the person's sign, the servo with the EKF, grasp, move back, hold."""
+    from handoverkit.cli import VISION_OBJECT, VISION_TIMEOUT_S, main
+    from handoverkit.recording import read_trial
+
+    argv = ["run", "h2r", "--controller", "haptic-fsm", "--vision", "--human-profile", "mover"]
+    assert main([*argv, "--seed", "0", "--json", "--out", str(tmp_path)]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    assert (VISION_OBJECT, VISION_TIMEOUT_S) == ("box-large", 20.0)
+    assert metrics["success"], metrics.get("failure")
+    trial = read_trial(tmp_path / "trial.mcap")
+    assert trial.meta["object"] == "box-large" and trial.meta["timeout_s"] == 20.0
     phases = trial.series("/receiver/phase").values
     seq = [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
     assert seq[:4] == ["cue_wait", "approach", "grasp", "move_back"], seq

@@ -24,6 +24,13 @@ from handoverkit.errors import ConfigError, HandoverError
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+VISION_OBJECT = "box-large"
+"""``run --vision``'s object unless --object names one (a bottle's label is curved)."""
+
+VISION_TIMEOUT_S = 20.0
+"""``run --vision``'s trial timeout without a --config (the servo converges at
+``lambda`` = 0.8 1/s from 12 cm back: H2R takes 6-14 s against the mover)."""
+
 EXIT_OK = 0
 EXIT_ERROR = 2
 
@@ -70,7 +77,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
         "--vision", action="store_true", default=None,
         help="r2h/h2r: the robot gets an eye-in-hand RGB-D camera (seed 004 II-B; rendered "
         "with MUJOCO_GL=egl); haptic-fsm then starts on the person's hand sign and, in h2r, "
-        "servoes onto the object's textured face (needs a box object)",
+        "servoes onto the object's textured face (a box: default object box-large, and a "
+        "20 s timeout without --config)",
     )  # fmt: skip
     p.add_argument(
         "--no-ekf", action="store_true",
@@ -381,15 +389,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if not args.vision:
             raise ConfigError("--no-ekf: only with --vision (it turns off the servo's EKF)")
         controller_params["vision"] = {"use_ekf": False}
+    object_name = args.object_name
+    if args.vision and object_name is None:
+        object_name = VISION_OBJECT  # a textured planar face to servo on
     overrides = {
         "controller": args.controller,
-        "object": args.object_name,
+        "object": object_name,
         "seed": args.seed,
         "human_profile": args.human_profile,
         "shelf": args.shelf,
         "vision": args.vision,
         "controller_params": controller_params or None,
     }
+    if args.vision and args.config is None:
+        overrides["timeout_s"] = VISION_TIMEOUT_S
     options = RunOptions(
         scenario=args.scenario,
         config_path=args.config,

@@ -316,8 +316,7 @@ def _add_serve(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_serve(args: argparse.Namespace) -> int:
     from handoverkit.metrics import compute_metrics
-    from handoverkit.runner import RunOptions, build_config, write_json_atomic
-    from handoverkit.sim.serve import serve_world
+    from handoverkit.runner import RunOptions, build_config, serve_world, write_json_atomic
 
     overrides = {
         "object": args.object_name,

@@ -343,6 +343,74 @@ __all__ = [
     "build_world",
     "registries",
     "run",
+    "serve_world",
     "shelf_placements",
     "summary_table",
 ]
+
+
+def serve_world(
+    config: Any,
+    host: str = "127.0.0.1",
+    *,
+    tracker_to: tuple[str, int] | None = None,
+    linger_s: float = 30.0,
+    connect_timeout_s: float = 120.0,
+    on_ready: Callable[[str], None] | None = None,
+    progress: bool = False,
+) -> Any:
+    """One trial of ``config`` (r2h or h2r), its robot driven over libfranka (:mod:`~.sim.serve`).
+
+    Args:
+        config: the :class:`~handoverkit.scenario.ScenarioConfig` (its
+            ``controller`` is not used: the client is the controller).
+        host: the address to serve on (ports 1337 and 1338).
+        tracker_to: where to send the partner's tracked hand (``(host, port)``).
+        linger_s: after the trial, how long to wait for the client to finish.
+        connect_timeout_s: how long to wait for a client.
+        on_ready: called with the served host once the server listens.
+        progress: show a progress bar.
+
+    Returns:
+        The :class:`~handoverkit.sim.world.WorldResult` (its trial scored as any other).
+
+    Raises:
+        ConfigError: another scenario than r2h or h2r.
+        NotAvailableError: franky-sim is not installed.
+        TimeoutError: no client, or a client that stopped answering.
+    """
+    from handoverkit import jit
+    from handoverkit.hardware.tracker import PoseSender
+    from handoverkit.sim.bodies import RobotBody
+    from handoverkit.sim.scene import RobotBodySpec
+    from handoverkit.sim.serve import RemoteController, make_server
+
+    roles = {"r2h": Role.GIVER, "h2r": Role.RECEIVER}
+    if config.scenario not in roles:
+        raise ConfigError(f"serve: serves r2h or h2r (one robot), got {config.scenario!r}")
+    sender = None if tracker_to is None else PoseSender(*tracker_to)
+    remote = RemoteController(
+        roles[config.scenario],
+        connect_timeout_s=connect_timeout_s,
+        tracker_send=None if sender is None else (lambda p, q: sender.send(p, q)),
+    )
+    world = build_world(config, robot_wrapper=lambda party: remote)
+    (name,) = [n for n, b in world.scene.bodies.items() if isinstance(b, RobotBody)]
+    body = world.scene.bodies[name]
+    spec = world.scene.spec.body(name)
+    assert isinstance(body, RobotBody) and isinstance(spec, RobotBodySpec)
+    server, robot = make_server(body, spec.hand, spec.base_pos, spec.base_quat, host)
+    remote.attach(server, robot)
+    jit.warm_up(progress)  # before a client connects: the world starts at once then
+    try:
+        if on_ready is not None:
+            on_ready(str(server.hostname))
+        result = world.run(progress=progress)
+        remote.linger(linger_s)
+    finally:
+        server.cleanup()
+        if sender is not None:
+            sender.close()
+    result.trial.meta["served"] = {"host": host, "client_ticks": remote.client_ticks}
+    result.trial.meta["controller"] = RemoteController.name  # not config.controller
+    return result

@@ -295,7 +295,8 @@ def test_haptic_fsm_vision_needs_a_textured_face():
 
 def test_a_standoff_servoes_short_of_the_grasp_along_the_approach():
     near, far = _servo(), _servo(standoff_m=0.08)
-    # The approach axis is the camera's optical axis: the face is 8 cm farther.
-    np.testing.assert_allclose(far.s_target - near.s_target, [[0.0, 0.0, 0.08]] * 4, atol=1e-12)
+    # The approach axis is the camera's optical axis: the face is 8 cm farther
+    # (the patch is the part seen from there, so its corners differ).
+    np.testing.assert_allclose(far.s_target[:, 2], near.s_target[0, 2] + 0.08, atol=1e-12)
     with pytest.raises(ConfigError):
         FaceServoParams(standoff_m=-0.01)

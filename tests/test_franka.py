@@ -245,50 +245,77 @@ def test_run_on_the_robot_reads_the_wrist_wrench_from_a_net_ft_box(server, tmp_p
     assert "only with --robot" in capsys.readouterr().err
 
 
+def _send_tracked_hand(port, start, ready, stop):
+    """A tracker in its own process: a still hand 35 cm in front of the TCP, at 120 Hz."""
+    from handoverkit.hardware.tracker import PoseSender
+
+    with PoseSender("127.0.0.1", port) as tx:
+        ready.set()
+        while not stop.is_set():
+            if start[3] > 0.5:  # the TCP's start is known
+                tx.send(np.array(start[:3]) + np.array([0.35, 0.0, 0.0]), [1.0, 0.0, 0.0, 0.0])
+            time.sleep(1.0 / 120.0)
+
+
 def test_a_controller_on_the_robot_reaches_toward_the_tracked_partner(server):
-    """threshold as giver: calibrates, sees the partner's hand over UDP, approaches it."""
-    import threading
+    """threshold as giver: sees the partner's hand over UDP and approaches it."""
+    import multiprocessing as mp
 
     from handoverkit.hardware.franka import RobotController
-    from handoverkit.hardware.tracker import PoseSender, UdpPoseSource
+    from handoverkit.hardware.tracker import UdpPoseSource
 
     party = RobotController("threshold", Role.GIVER)
-    stop = threading.Event()
+    ctx = mp.get_context("spawn")
+    start = ctx.Array("d", [0.0, 0.0, 0.0, 0.0])
+    stop, ready = ctx.Event(), ctx.Event()
     with UdpPoseSource("127.0.0.1", 0) as tracker:
-        start: list[np.ndarray] = []
-
-        def partner(t: float):
-            return tracker(t)
-
-        def send() -> None:
-            with PoseSender("127.0.0.1", tracker.port) as tx:
-                while not stop.is_set():
-                    if start:  # a still hand 35 cm in front of the TCP, base frame
-                        tx.send(start[0] + np.array([0.35, 0.0, 0.0]), [1.0, 0.0, 0.0, 0.0])
-                    time.sleep(1.0 / 120.0)
+        first: list[np.ndarray] = []
 
         class Recorder:
             role = Role.GIVER
 
             def reset(self, obs):
-                start.append(obs.p_world_ee.copy())
+                first.append(obs.p_world_ee.copy())
+                start[:] = [*obs.p_world_ee.tolist(), 1.0]
                 party.reset(obs)
 
             def step(self, obs):
                 return party.step(obs)
 
-        th = threading.Thread(target=send, daemon=True)
-        th.start()
+        # Its own process: a thread here would compete with the 1 kHz loop for the GIL.
+        sender = ctx.Process(target=_send_tracked_hand, args=(tracker.port, start, ready, stop))
+        sender.start()
+        assert ready.wait(60), "the tracker process did not start"
         try:
-            run = run_franka(Recorder(), server, duration_s=3.0, partner_source=partner)
+            # No "calibrate": franky-sim reports no external wrench, so a tared giver
+            # would read a load share of zero (nothing in its hand) and wait where it is.
+            run = run_franka(
+                Recorder(), server, duration_s=3.0, partner_source=tracker, calibrate_at_s=None
+            )
         finally:
             stop.set()
-            th.join()
+            sender.join(10)
     assert run.stats["stopped_by"] == "duration", run.stats
     assert tracker.received > 100
     p = np.asarray(run.trial.series("/giver/ee/pose").values)[:, :3]
-    moved = p[-1] - start[0]
+    moved = p[-1] - first[0]
     # It stops 0.1 m short of the predicted handover point: about 25 cm toward the hand.
     assert moved[0] > 0.15 and abs(moved[1]) < 0.03, moved
     phases = run.trial.series("/giver/phase").values
     assert "approach" in phases
+
+
+def test_the_loop_sends_calibrate_then_go(server):
+    seen: list[tuple[float, tuple[str, ...]]] = []
+
+    class Cues(Hold):
+        def step(self, obs):
+            if obs.cues:
+                seen.append((obs.t_s, obs.cues))
+            return super().step(obs)
+
+    run_franka(Cues(), server, duration_s=0.8, go_at_s=0.5)
+    assert [c for _, c in seen] == [("calibrate",), ("go",)]
+    assert seen[0][0] == pytest.approx(0.2, abs=0.002) and seen[1][0] == pytest.approx(
+        0.5, abs=0.002
+    )

@@ -130,26 +130,48 @@ def test_h2r_with_vision_servoes_onto_a_moving_box_and_takes_it(gl, tmp_path, ca
     assert (tmp_path / "visual_servo.png").stat().st_size > 10_000
 
 
+_RENDER_SCRIPT = """
+import sys
+import numpy as np
+from handoverkit.runner import RunOptions, build_config, build_world
+from handoverkit.sim.render import render_video
+
+out = sys.argv[1]
+world = build_world(
+    build_config(RunOptions(scenario="h2r", overrides={"object": "box-large", "vision": True}))
+)
+sc = world.scene
+frames = [(0.0, sc.data.qpos.copy())] * 3
+for name, inset in (("plain", None), ("inset", "robot/eye_in_hand"), ("bad", "nope")):
+    path, note = render_video(sc, frames, f"{out}/{name}.mp4", inset_camera=inset)
+    print(name, path is not None, note)
+"""
+
+
 def test_the_video_shows_the_eye_in_hand_view_in_its_corner(gl, tmp_path):
     imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
-    from handoverkit.sim.render import render_video
+    import os
+    import subprocess
+    import sys
 
-    world = build_world(
-        build_config(RunOptions(scenario="h2r", overrides={"object": "box-large", "vision": True}))
-    )
-    sc = world.scene
-    frames = [(0.0, sc.data.qpos.copy())] * 3
-    paths = {}
-    for name, inset in (("plain", None), ("inset", "robot/eye_in_hand")):
-        path, note = render_video(sc, frames, tmp_path / f"{name}.mp4", inset_camera=inset)
-        assert path is not None, note
-        reader = imageio_ffmpeg.read_frames(str(path))
+    # Its own process: MuJoCo picks its GL backend when it is first imported, and
+    # this test process may have picked one without a display.
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    done = subprocess.run(
+        [sys.executable, "-c", _RENDER_SCRIPT, str(tmp_path)],
+        capture_output=True, text=True, env=env, timeout=300, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    lines = dict(line.split(" ", 1) for line in done.stdout.strip().splitlines())
+    assert lines["plain"].startswith("True") and lines["inset"].startswith("True"), lines
+    assert lines["bad"].startswith("False") and "nope" in lines["bad"]
+    images = {}
+    for name in ("plain", "inset"):
+        reader = imageio_ffmpeg.read_frames(str(tmp_path / f"{name}.mp4"))
         w, h = next(reader)["size"]
-        paths[name] = np.frombuffer(next(reader), np.uint8).reshape(h, w, 3).astype(float)
-    diff = np.abs(paths["inset"] - paths["plain"]).mean(axis=2)
+        images[name] = np.frombuffer(next(reader), np.uint8).reshape(h, w, 3).astype(float)
+    diff = np.abs(images["inset"] - images["plain"]).mean(axis=2)
     k = DEFAULT_EYE_IN_HAND.intrinsics
     corner = diff[8 : 8 + k.height, -k.width - 8 : -8]
     assert corner.mean() > 20  # the camera's view replaced the scene there
     assert diff[h // 2 :, : w // 2].mean() < 2  # and nowhere else
-    path, note = render_video(sc, frames, tmp_path / "x.mp4", inset_camera="nope")
-    assert path is None and "nope" in note

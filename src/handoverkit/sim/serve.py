@@ -239,7 +239,7 @@ class RemoteController:
         *,
         hold_grip_N: float = 20.0,
         connect_timeout_s: float = 120.0,
-        answer_timeout_s: float = 5.0,
+        answer_timeout_s: float = 20.0,
         tracker_send: Callable[[np.ndarray, np.ndarray], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:

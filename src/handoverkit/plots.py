@@ -660,12 +660,7 @@ def haptic_figure(trial: Trial, role: str | None = None, *, dpi: int = 150) -> F
     fig = Figure(figsize=(8.0, 1.75 * n_panels + 1.0), dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
     axes = list(fig.subplots(n_panels, 1, sharex=True))
-    spans = phase_spans(trial, role)
-    colors = _state_colors([s for s, _, _ in spans])
-    changes = sorted({a for _, a, _ in spans} | {b for _, _, b in spans[:-1]})
-    for ax in axes:
-        _shade_states(ax, spans, colors, changes)
-        ax.grid(True, lw=0.4, color="0.9")
+    colors = _shade_phases(axes, trial, role)
 
     # Fingertip wrenches: f_n, |f_t|, tau_n (mN m).
     ax_n, ax_t, ax_tau, ax_g = axes[:4]
@@ -739,22 +734,7 @@ def haptic_figure(trial: Trial, role: str | None = None, *, dpi: int = 150) -> F
     axes[-1].set_xlabel("time [s]")
 
     # Legends outside the data: the states above the first panel, the lines on the right.
-    if colors:
-        handles = [Patch(facecolor=c, alpha=_STATE_ALPHA, label=s) for s, c in colors.items()]
-        states = ax_n.legend(
-            handles=handles,
-            loc="lower left",
-            bbox_to_anchor=(0.0, 1.02),
-            ncol=min(len(handles), 7),
-            fontsize=7,
-            frameon=False,
-            borderaxespad=0.0,
-            title="controller state",
-            title_fontsize=7,
-            alignment="left",
-        )
-        ax_n.add_artist(states)
-        states.set_clip_on(False)  # else the layout ignores it as clipped to the axes
+    _state_legend(ax_n, colors)
     for ax in (ax_n, *axes[3:]):
         _legend_right(ax)
     span = _trial_span(trial)
@@ -770,6 +750,45 @@ def haptic_figure(trial: Trial, role: str | None = None, *, dpi: int = 150) -> F
         bits.append(f"end: {meta['end_reason']}")
     fig.suptitle(_title(meta, None) + "\n" + "  |  ".join(bits), fontsize=9)
     return fig
+
+
+def _shade_phases(axes: list[Axes], trial: Trial, role: str) -> dict[str, Any]:
+    """Shade every panel by ``role``'s controller state and grid it; the states' colours."""
+    spans = phase_spans(trial, role)
+    colors = _state_colors([s for s, _, _ in spans])
+    changes = sorted({a for _, a, _ in spans} | {b for _, _, b in spans[:-1]})
+    for ax in axes:
+        _shade_states(ax, spans, colors, changes)
+        ax.grid(True, lw=0.4, color="0.9")
+    return colors
+
+
+def _state_legend(ax: Axes, colors: dict[str, Any]) -> None:
+    """The controller states' colours as a legend above ``ax`` (the first panel)."""
+    if not colors:
+        return
+    handles = [Patch(facecolor=c, alpha=_STATE_ALPHA, label=s) for s, c in colors.items()]
+    states = ax.legend(
+        handles=handles,
+        loc="lower left",
+        bbox_to_anchor=(0.0, 1.02),
+        ncol=min(len(handles), 7),
+        fontsize=7,
+        frameon=False,
+        borderaxespad=0.0,
+        title="controller state",
+        title_fontsize=7,
+        alignment="left",
+    )
+    ax.add_artist(states)
+    states.set_clip_on(False)  # else the layout ignores it as clipped to the axes
+
+
+def _save_png(fig: Figure, path: str | os.PathLike[str], dpi: int) -> Path:
+    """Write ``fig`` as a PNG atomically (complete or not at all)."""
+    with atomic_write(path) as fh:
+        fig.savefig(fh, format="png", dpi=dpi)
+    return Path(path)
 
 
 def plot_haptic(
@@ -796,10 +815,7 @@ def plot_haptic(
         InputError: no robot with tactile data (see :func:`haptic_figure`).
         MissingFileError: the output folder does not exist.
     """
-    fig = haptic_figure(trial, role, dpi=dpi)
-    with atomic_write(path) as fh:
-        fig.savefig(fh, format="png", dpi=dpi)
-    return Path(path)
+    return _save_png(haptic_figure(trial, role, dpi=dpi), path, dpi)
 
 
 def _vs_role(trial: Trial, role: object) -> str:
@@ -847,12 +863,7 @@ def visual_servo_figure(
     fig = Figure(figsize=(8.0, 6.2), dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
     axes = list(fig.subplots(3, 1, sharex=True))
-    spans = phase_spans(trial, role)
-    colors = _state_colors([s for s, _, _ in spans])
-    changes = sorted({a for _, a, _ in spans} | {b for _, _, b in spans[:-1]})
-    for ax in axes:
-        _shade_states(ax, spans, colors, changes)
-        ax.grid(True, lw=0.4, color="0.9")
+    colors = _shade_phases(axes, trial, role)
     ax_e, ax_v, ax_w = axes
     err = signal("vs_error_m")
     if err is not None and np.any(np.isfinite(err[1])):
@@ -879,6 +890,7 @@ def visual_servo_figure(
             _no_data(ax, "servo velocity")
         ax.set_ylabel(f"{'translational' if sym == 'v' else 'rotational'}\n[{unit}]")
     axes[-1].set_xlabel("time [s]")
+    _state_legend(ax_e, colors)
     for ax in axes:
         _legend_right(ax)
     if err is not None:
@@ -904,7 +916,4 @@ def plot_visual_servo(
     dpi: int = 150,
 ) -> Path:
     """Write :func:`visual_servo_figure` of ``trial`` as a PNG (atomically); returns the path."""
-    fig = visual_servo_figure(trial, role, eps_vs_m=eps_vs_m, dpi=dpi)
-    with atomic_write(path) as fh:
-        fig.savefig(fh, format="png", dpi=dpi)
-    return Path(path)
+    return _save_png(visual_servo_figure(trial, role, eps_vs_m=eps_vs_m, dpi=dpi), path, dpi)

@@ -168,6 +168,10 @@ def test_the_arm_follows_the_commanded_impedance(server):
     assert np.linalg.norm(pose[-1, :3] - party.p0) > 0.02
     tau = run.trial.values("/giver/cmd/torque")
     assert np.max(np.abs(np.diff(tau, axis=0))) <= 0.9 + 1e-9  # 900 N m/s at 1 ms
+    # Most commands came back in a state's tau_J_d, a cycle or more later (the rest
+    # were overtaken, or too like the one before to tell apart).
+    assert run.stats["commands_echoed"] > 0.5 * run.stats["cycles"], run.stats
+    assert run.stats["command_to_state_cycles_median"] >= 1
 
 
 def test_dry_run_writes_no_torque_and_records_what_it_would_have(server):
@@ -314,8 +318,45 @@ def test_the_loop_sends_calibrate_then_go(server):
                 seen.append((obs.t_s, obs.cues))
             return super().step(obs)
 
-    run_franka(Cues(), server, duration_s=0.8, go_at_s=0.5)
+    run_franka(Cues(), server, duration_s=0.9)
     assert [c for _, c in seen] == [("calibrate",), ("go",)]
-    assert seen[0][0] == pytest.approx(0.2, abs=0.002) and seen[1][0] == pytest.approx(
-        0.5, abs=0.002
+    assert seen[0][0] == pytest.approx(0.3, abs=0.002) and seen[1][0] == pytest.approx(
+        0.8, abs=0.002
     )
+
+
+def test_the_loop_cues_come_when_the_simulation_gives_them():
+    """A served world's person starts at the world's go: the client's must be the same."""
+    from handoverkit.hardware.franka import CALIBRATE_AT_S, GO_AT_S
+    from handoverkit.sim.world import TrialTiming
+
+    timing = TrialTiming()
+    assert (CALIBRATE_AT_S, GO_AT_S) == (timing.settle_s, timing.t_go_s) == (0.3, 0.8)
+
+
+def test_command_echo_measures_the_latency_of_a_known_sequence():
+    """Commands echoed one and two cycles late, one overtaken, one repeated."""
+    from handoverkit.hardware.franka import CommandEcho
+
+    a, b, c, d = ([float(i)] * 7 for i in range(1, 5))
+    echo = CommandEcho()
+    echo.read([0.0] * 7, 0, 0.0)  # nothing sent yet: nothing measured
+    echo.sent(a, 0, 0.0002)
+    echo.read([0.0] * 7, 1, 0.0010)  # a not applied yet
+    echo.sent(b, 1, 0.0012)
+    echo.read(np.float32(a), 2, 0.0020)  # a, in single precision: 2 cycles, 1.8 ms
+    echo.sent(c, 2, 0.0022)
+    echo.read(b, 3, 0.0030)  # b: 2 cycles
+    echo.sent(d, 3, 0.0032)
+    echo.read(d, 4, 0.0040)  # d overtook c: d 1 cycle, c dropped
+    echo.read(d, 5, 0.0050)  # d again: already counted
+    assert echo.cycles == [2, 2, 1]
+    np.testing.assert_allclose(echo.wall_s, [0.0018, 0.0018, 0.0008])
+    echo.sent(c, 5, 0.0052)
+    echo.sent(c, 6, 0.0062)  # the same again: which of the two shows cannot be told
+    echo.read(c, 7, 0.0070)
+    assert echo.cycles == [2, 2, 1]
+    echo.sent(a, 7, 0.0072)
+    echo.read([v + 1e-4 for v in a], 8, 0.0080)  # not a's echo: 1e-4 N m off
+    echo.read(a, 9, 0.0090)
+    assert echo.cycles == [2, 2, 1, 2]

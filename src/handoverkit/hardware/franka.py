@@ -59,11 +59,14 @@ controller's role (``/<role>/ee/pose``, ``/<role>/joint/position``,
 ``/<role>/phase``, its signals), sensed signals only: no ground truth exists
 on a real robot. :attr:`FrankaRun.stats` has the loop's rate, its lost cycles
 (libfranka's ``control_command_success_rate`` and cycles whose ``readOnce``
-period was longer than 1 ms) and why it stopped.
+period was longer than 1 ms), the client's compute per cycle, the
+command-to-state latency (:class:`CommandEcho`: from ``writeOnce`` to the
+``readOnce`` whose state's ``tau_J_d`` shows the command) and why it stopped.
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import dataclasses
 import importlib.util
@@ -86,10 +89,13 @@ from handoverkit.spatial import quat_from_matrix
 from handoverkit.trial import Trial
 
 __all__ = [
+    "CALIBRATE_AT_S",
     "FR3_JOINT_MAX_RAD",
     "FR3_JOINT_MIN_RAD",
     "FR3_TORQUE_LIMITS_NM",
+    "GO_AT_S",
     "JOINT_LIMITS",
+    "CommandEcho",
     "FrankaParams",
     "FrankaRun",
     "GripperWorker",
@@ -125,6 +131,14 @@ LIBFRANKA_TORQUE_RATE_REFLEX_NM_S = 1000.0
 """libfranka's torque discontinuity reflex, N m/s: a faster torque change stops the robot."""
 
 URL_SCHEME = "libfranka://"
+
+CALIBRATE_AT_S = 0.3
+"""When :func:`run_franka` gives the ``"calibrate"`` cue, s: the simulation's
+(:class:`~handoverkit.sim.world.TrialTiming`, ``settle_s``)."""
+GO_AT_S = 0.8
+"""When it gives ``"go"``, s: the simulation's (``TrialTiming.t_go_s``). A world
+served by ``handoverkit serve`` starts its person at its own go, so the two
+start together, as in the simulation."""
 
 
 def parse_robot_url(url: str) -> str:
@@ -458,7 +472,11 @@ def _gripper_main(host: str, commands: Any, state: Any, speed: float, open_w: fl
     gripper = pf.Gripper(host)
     last: float | None = None
     while True:
-        s = gripper.read_once()
+        try:
+            s = gripper.read_once()
+        except RuntimeError:  # the gripper is gone (libfranka's NetworkException): reported
+            state[2] = 0.0
+            return
         state[0], state[1], state[2] = float(s.width), 1.0 if s.is_grasped else 0.0, 1.0
         try:
             cmd = commands.get(timeout=0.02)
@@ -559,6 +577,58 @@ class GripperWorker:
 # --------------------------------------------------------------------------- the loop
 
 
+class CommandEcho:
+    """Command-to-state latency: when a written torque first shows in the robot's state.
+
+    A robot state's ``tau_J_d`` is the torque command the robot last applied,
+    sent back in single precision (franky-sim's, at least: within 1e-8 of
+    what was written). :meth:`sent` notes each command written (its torques,
+    cycle and wall time); :meth:`read` looks for it in each state read, newest
+    first, within :attr:`tol_Nm`: the first state that shows a command gives
+    its latency, from the write to the read that returns it, in wall seconds
+    and in cycles. Older commands not seen by then were overtaken (the robot
+    applied a newer one) and are dropped. A command within ``tol_Nm`` of the
+    one before it cannot be told from it: it is not measured.
+
+    Args:
+        depth: how many commands wait for their echo at most.
+        tol_Nm: how close an echo must be, N m (single precision on 87 N m: 5e-6).
+    """
+
+    def __init__(self, depth: int = 32, tol_Nm: float = 1e-5) -> None:
+        self._sent: collections.deque[tuple[np.ndarray, int, float, bool]] = collections.deque(
+            maxlen=depth
+        )
+        self.tol_Nm = float(tol_Nm)
+        self._last: np.ndarray | None = None
+        self.wall_s: list[float] = []
+        self.cycles: list[int] = []
+
+    def sent(self, tau: Any, cycle: int, t_wall_s: float) -> None:
+        """A command was written at ``cycle``, at wall time ``t_wall_s``."""
+        tau = np.asarray(tau, dtype=float)
+        last = self._last
+        distinct = last is None or float(np.max(np.abs(tau - last))) > self.tol_Nm
+        self._sent.append((tau, cycle, t_wall_s, distinct))
+        self._last = tau
+
+    def read(self, tau_J_d: Any, cycle: int, t_wall_s: float) -> None:
+        """A state was read at ``cycle``, at wall time ``t_wall_s``; ``tau_J_d`` its echo."""
+        sent = self._sent
+        if not sent:
+            return
+        seen = np.asarray(tau_J_d, dtype=float)
+        for i in range(len(sent) - 1, -1, -1):
+            tau, k, t_w, distinct = sent[i]
+            if float(np.max(np.abs(tau - seen))) <= self.tol_Nm:
+                if distinct:
+                    self.wall_s.append(t_wall_s - t_w)
+                    self.cycles.append(cycle - k)
+                for _ in range(i + 1):
+                    sent.popleft()
+                return
+
+
 @dataclass
 class FrankaRun:
     """What :func:`run_franka` returns: the recording and the loop's statistics."""
@@ -573,8 +643,8 @@ def run_franka(
     *,
     params: FrankaParams | None = None,
     duration_s: float = 10.0,
-    go_at_s: float | None = 0.5,
-    calibrate_at_s: float | None = 0.2,
+    go_at_s: float | None = GO_AT_S,
+    calibrate_at_s: float | None = CALIBRATE_AT_S,
     wrench_source: Any | None = None,
     partner_source: Callable[[float], TrackedPose | None] | None = None,
     stop_when: Callable[[Command], bool] | None = None,
@@ -586,12 +656,12 @@ def run_franka(
         host: the robot's (or simulator's) address.
         params: settings; ``None``: :class:`FrankaParams` defaults.
         duration_s: longest run, s of robot time.
-        go_at_s: when the ``"go"`` cue is given, s; ``None``: never.
-        calibrate_at_s: when the ``"calibrate"`` cue is given, s (the robot
-            holds still from then to ``"go"`` while a controller tares its
-            wrist sensor, seed 000 VI-2, as the simulation's 0.5 s
-            calibration); ``None``: never (a controller that needs it then
-            never estimates its load share).
+        go_at_s: when the ``"go"`` cue is given, s (:data:`GO_AT_S`); ``None``: never.
+        calibrate_at_s: when the ``"calibrate"`` cue is given, s
+            (:data:`CALIBRATE_AT_S`; the robot holds still from then to
+            ``"go"`` while a controller tares its wrist sensor, seed 000 VI-2,
+            as in the simulation's 0.5 s calibration); ``None``: never (a
+            controller that needs it then never estimates its load share).
         wrench_source: an external F/T sensor
             (:class:`~handoverkit.hardware.ft.WrenchSource`); ``None``:
             libfranka's estimate.
@@ -628,33 +698,38 @@ def run_franka(
     trial = Trial(meta={"backend": "libfranka", "host": host, "dry_run": params.dry_run})
     stats: dict[str, Any] = {"cycles": 0, "late_cycles": 0, "stopped_by": "duration"}
     zero = pf.Torques([0.0] * 7)
+    try:
+        # The party is made on the state before torque control starts: its reset
+        # (a controller's construction) may take longer than a 1 ms cycle.
+        arrays = robot_arrays(robot.read_once(), model)
+        party.reset(franka_observation(0.0, arrays, gripper_width_m=_width(gripper)))
+    except BaseException:
+        if gripper is not None:
+            gripper.close()
+        raise
+    impedance.reset(q_joints=arrays.q, tau_prev=np.zeros(7))
     control = robot.start_torque_control()
     t = 0.0
     t_wall0 = time.perf_counter()
     success_min = 1.0
     wrench: np.ndarray | None = None
     compute_s: list[float] = []
+    echo = CommandEcho()
     try:
-        state, _ = control.readOnce()
-        arrays = robot_arrays(state, model)
-        obs = franka_observation(0.0, arrays, gripper_width_m=_width(gripper))
-        party.reset(obs)
-        impedance.reset(q_joints=arrays.q, tau_prev=np.zeros(7))
         go_sent, cal_sent, phase = False, False, None
         first = True
         while True:
-            # The first cycle answers the state the party was reset on: every state
-            # read gets its command (a lockstep server, handoverkit serve, needs it;
-            # a robot sends the next state 1 ms later either way).
-            if first:
-                first, t_read, dt = False, time.perf_counter(), 0.0
-            else:
-                state, period = control.readOnce()
-                t_read = time.perf_counter()
-                dt = float(period.to_sec())
+            state, period = control.readOnce()
+            t_read = time.perf_counter()
+            # libfranka's period counts the robot's states since the last read
+            # (its time is the state's message id, ms); the first cycle is t = 0.
+            dt = 0.0 if first else float(period.to_sec())
+            first = False
             t += dt
+            cycle = stats["cycles"]
             stats["cycles"] += 1
             stats["late_cycles"] += max(round(dt * 1000.0) - 1, 0)
+            echo.read(state.tau_J_d, cycle, t_read)
             success_min = min(success_min, float(state.control_command_success_rate))
             arrays = robot_arrays(state, model)
             check_safety(arrays, params)
@@ -683,13 +758,17 @@ def run_franka(
                 M=arrays.M, q_joints=arrays.q, dq=arrays.dq,
             )  # fmt: skip
             done = t >= duration_s or (stop_when is not None and stop_when(cmd))
-            out = zero if params.dry_run else pf.Torques(tau.tolist())
+            tau_out = tau.tolist()
+            out = zero if params.dry_run else pf.Torques(tau_out)
             if done:
                 stats["stopped_by"] = "duration" if t >= duration_s else "controller"
                 out = zero
                 out.motion_finished = True
-            compute_s.append(time.perf_counter() - t_read)
+            t_write = time.perf_counter()
+            compute_s.append(t_write - t_read)
             control.writeOnce(out)
+            if not (done or params.dry_run):  # a dry run's zeros all look alike
+                echo.sent(tau_out, cycle, t_write)
             if gripper is not None:
                 gripper.command(cmd.grip_force_N)
             _record(trial, prefix, t, obs, arrays, cmd, tau, gripper)
@@ -724,6 +803,11 @@ def run_franka(
         stats["cycle_compute_us_median"] = float(np.median(c))
         stats["cycle_compute_us_p99"] = float(np.percentile(c, 99))
         stats["deadline_misses"] = int(np.count_nonzero(c > 1000.0))
+    if echo.cycles:  # from writeOnce to the readOnce whose state shows the command
+        stats["command_to_state_us_median"] = float(np.median(echo.wall_s) * 1e6)
+        stats["command_to_state_us_p99"] = float(np.percentile(echo.wall_s, 99) * 1e6)
+        stats["command_to_state_cycles_median"] = float(np.median(echo.cycles))
+        stats["commands_echoed"] = len(echo.cycles)
     trial.meta["stats"] = stats
     return FrankaRun(trial=trial, stats=stats)
 

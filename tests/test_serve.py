@@ -1,21 +1,21 @@
 """handoverkit serve: the simulated handover world behind the libfranka protocol (issue 12).
 
-The server runs as ``handoverkit serve`` in its own process on 127.0.0.2 (the
-libfranka loopback tests use 127.0.0.1); the client is pylibfranka in this
-one, through :func:`~handoverkit.hardware.franka.run_franka`.
+The README's two commands, each in its own process: ``handoverkit serve r2h``
+on 127.0.0.2 (the libfranka loopback tests use 127.0.0.1) and ``handoverkit
+run r2h --controller threshold --robot libfranka://127.0.0.2`` as its client,
+the partner's tracked hand going from the one to the other over UDP.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import socket
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-
-from handoverkit.party import Command, Role
 
 pytest.importorskip("franky_sim")
 pytest.importorskip("pylibfranka")
@@ -23,58 +23,77 @@ pytest.importorskip("pylibfranka")
 HOST = "127.0.0.2"
 
 
-class Hold:
-    """Holds its start pose with the grip closed (a client that does no handover)."""
-
-    role = Role.GIVER
-
-    def reset(self, obs):
-        self.p, self.q = obs.p_world_ee.copy(), obs.q_world_ee.copy()
-
-    def step(self, obs):
-        k = np.array([600.0] * 3 + [30.0] * 3)
-        return Command(p_world_target=self.p, q_world_target=self.q, stiffness=k, grip_force_N=20.0)
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
 
 
-def test_a_libfranka_client_drives_the_served_world_in_lockstep(tmp_path):
-    from handoverkit.hardware.franka import FrankaParams, run_franka
+def test_a_threshold_handover_runs_across_the_libfranka_protocol(tmp_path):
     from handoverkit.recording import read_trial
+    from handoverkit.spatial import matrix_from_quat
 
-    cmd = [sys.executable, "-m", "handoverkit.cli", "serve", "r2h", "--host", HOST,
-           "--seed", "0", "--timeout", "2.5", "--quiet", "--out", str(tmp_path)]  # fmt: skip
-    server = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    port = _free_udp_port()
+    served, client = tmp_path / "served", tmp_path / "client"
+    hk = [sys.executable, "-m", "handoverkit.cli"]
+    serve = [*hk, "serve", "r2h", "--host", HOST, "--seed", "0", "--quiet",
+             "--tracker-to", f"127.0.0.1:{port}", "--out", str(served)]  # fmt: skip
+    run = [*hk, "run", "r2h", "--controller", "threshold", "--robot", f"libfranka://{HOST}",
+           "--joint-limits", "panda", "--tracker", f"udp://127.0.0.1:{port}",
+           "--seconds", "3.5", "--json", "--out", str(client)]  # fmt: skip
+    server = subprocess.Popen(serve, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = server.stdout.readline()
         assert line.startswith("serving r2h on libfranka://"), (line, server.stderr.read())
-        run = run_franka(
-            Hold(), HOST, params=FrankaParams(joint_limits="panda"), duration_s=2.0, go_at_s=None
-        )
+        done = subprocess.run(run, capture_output=True, text=True, timeout=180)
         out, err = server.communicate(timeout=120)
     finally:
         server.kill()
+    assert done.returncode == 0, done.stderr
     assert server.returncode == 0, err
-    assert run.stats["stopped_by"] == "duration", run.stats
-    served = read_trial(tmp_path / "trial.mcap")
-    # Lockstep: every client cycle is a world tick; the world ran on, frozen after.
-    ticks = served.meta["served"]["client_ticks"]
-    assert abs(ticks - run.stats["cycles"]) <= 2, (ticks, run.stats["cycles"])
-    # The client holds the served arm: its TCP, seen by the client, stays put.
-    p = np.asarray(run.trial.series("/giver/ee/pose").values)[:, :3]
-    assert np.linalg.norm(p[-1] - p[0]) < 0.01
-    # The served external wrench is the wrist sensor's less the hand: about the
-    # bottle's weight, straight down in the base frame (before the person comes).
-    from handoverkit.spatial import matrix_from_quat
+    stats = json.loads(done.stdout)
+    assert stats["stopped_by"] == "duration", stats
+    # Lockstep: every client cycle answers one world tick, none is skipped (the
+    # client's clock is the states' message ids: a re-sent state would show).
+    assert stats["late_cycles"] == 0 and stats["control_command_success_rate_min"] == 1.0
 
-    ws = run.trial.series("/giver/ft/wrench")
-    t_w, w = np.asarray(ws.t), np.asarray(ws.values)
-    q = np.asarray(run.trial.series("/giver/ee/pose").values)[:, 3:7]
-    alone = np.flatnonzero((t_w > 0.3) & (t_w < 0.7))
-    f_base = np.median([matrix_from_quat(q[i]) @ w[i, :3] for i in alone], axis=0)
-    # Within the sensor's bias (0.5 N a channel) and the hand's modelled weight
-    # (the simulated hand reads 1.5 N lighter than HandParams says).
-    weight = 0.556 * 9.81
-    assert f_base[2] == pytest.approx(-weight, abs=2.5), f_base
-    assert math.hypot(f_base[0], f_base[1]) < 3.0, f_base
-    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    # The world's account: the handover completed, scored as any trial.
+    metrics = json.loads((served / "metrics.json").read_text())
     assert metrics["controller"] == "libfranka-client"
-    assert set(json.loads(out.strip().splitlines()[-1])) == {"success", "failure", "total_time_s"}
+    assert metrics["success"] is True, metrics
+    assert metrics["passing_time_s"] > 0.0
+    assert json.loads(out.strip().splitlines()[-1])["success"] is True
+    # Each world tick had the client's answer (after the trial's end the robot is
+    # frozen and the server answers alone until the client finishes).
+    world = read_trial(served / "trial.mcap")
+    ticks = world.meta["served"]["client_ticks"]
+    assert abs(ticks - 1000.0 * metrics["sim_time_s"]) <= 2, (ticks, metrics["sim_time_s"])
+    assert ticks <= stats["cycles"]
+
+    # The client's account, from its own sensing: it approached, released, retracted.
+    own = read_trial(client / "trial.mcap")
+    phases = list(own.series("/giver/phase").values)
+    assert phases == ["calibrate", "approach", "release", "retract"], phases
+    # Its wrist wrench is the world's wrist sensor less the hand (HandParams), the
+    # bottle's weight as it holds it alone: the sensor's norm, the hand's weight
+    # added back, is the world's, sample for sample.
+    from handoverkit.hands import get_hand
+    from handoverkit.runner import SERVED_HAND
+
+    hand_weight = get_hand(SERVED_HAND).mass_kg * np.array([0.0, 0.0, -9.81])
+    ws = own.series("/giver/ft/wrench")
+    t_w, w = np.asarray(ws.t), np.asarray(ws.values)
+    q = np.asarray(own.series("/giver/ee/pose").values)[:, 3:7]
+    alone = np.flatnonzero((t_w > 0.3) & (t_w < 0.7))
+    f_base = np.array([matrix_from_quat(q[i]) @ w[i, :3] for i in alone])
+    sensed = world.series("/giver/ft/wrench")
+    t_s, w_s = np.asarray(sensed.t), np.asarray(sensed.values)
+    near = np.searchsorted(t_s, t_w[alone] - 1e-6)
+    np.testing.assert_allclose(t_s[near], t_w[alone], atol=1e-6)  # the same ticks
+    norm = np.linalg.norm
+    np.testing.assert_allclose(
+        norm(f_base + hand_weight, axis=1), norm(w_s[near, :3], axis=1), atol=1e-6
+    )
+    weight = 0.556 * 9.81  # within this seed's sensor bias (its draw: 2 N)
+    f = np.median(f_base, axis=0)
+    assert f[2] == pytest.approx(-weight, abs=2.5) and math.hypot(f[0], f[1]) < 2.5, f

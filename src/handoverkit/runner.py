@@ -337,6 +337,7 @@ def summary_table(result: RunResult) -> Any:
 
 
 __all__ = [
+    "SERVED_HAND",
     "RunOptions",
     "RunResult",
     "build_config",
@@ -347,6 +348,10 @@ __all__ = [
     "shelf_placements",
     "summary_table",
 ]
+
+
+SERVED_HAND = "franka"
+"""The hand of a world served over libfranka (:func:`serve_world`): the Franka Hand."""
 
 
 def serve_world(
@@ -363,7 +368,9 @@ def serve_world(
 
     Args:
         config: the :class:`~handoverkit.scenario.ScenarioConfig` (its
-            ``controller`` is not used: the client is the controller).
+            ``controller`` is not used: the client is the controller; its
+            robot's hand is :data:`SERVED_HAND`, the Franka Hand, which
+            libfranka's gripper protocol drives).
         host: the address to serve on (ports 1337 and 1338).
         tracker_to: where to send the partner's tracked hand (``(host, port)``).
         linger_s: after the trial, how long to wait for the client to finish.
@@ -388,6 +395,9 @@ def serve_world(
     roles = {"r2h": Role.GIVER, "h2r": Role.RECEIVER}
     if config.scenario not in roles:
         raise ConfigError(f"serve: serves r2h or h2r (one robot), got {config.scenario!r}")
+    # libfranka's gripper is the Franka Hand: the client's controller knows it as
+    # that (RobotController's default), whatever hand the simulation uses.
+    config = dataclasses.replace(config, robot=dataclasses.replace(config.robot, hand=SERVED_HAND))
     sender = None if tracker_to is None else PoseSender(*tracker_to)
     remote = RemoteController(
         roles[config.scenario],

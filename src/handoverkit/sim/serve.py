@@ -16,8 +16,10 @@ world's arm; franky-sim's own simulator is not used.
 
 **Lockstep.** The world steps at 1 ms and the robot's party is a
 :class:`RemoteController`: each tick it sends the client the robot state of
-that tick and waits for the client's torque command answering it, so a slow
-client slows the simulation instead of losing commands (the simulated clock,
+that tick and waits for the client's torque command answering it (the
+command names the message id of the state it answers; a late answer to an
+earlier state does not count), so a slow client slows the simulation instead
+of losing commands (the simulated clock,
 not the wall clock, is what both sides see; ``control_command_success_rate``
 is 1). The torques go to the arm plus its own gravity compensation
 (:attr:`~handoverkit.party.Command.joint_torque`), as on a Franka.
@@ -45,6 +47,7 @@ cleanly; then the trial is written.
 from __future__ import annotations
 
 import math
+import struct
 import time
 from collections.abc import Callable
 from typing import Any
@@ -59,7 +62,11 @@ from handoverkit.spatial import matrix_from_quat, quat_from_matrix
 
 __all__ = ["RemoteController", "make_server"]
 
-_RESEND_S = 0.005  # without an answer for this long (wall clock), the state goes again
+# Without an answer for this long (wall clock), the state goes again (a lost
+# datagram). Rarely: libfranka's time is the state's message id, so each state
+# re-sent is a millisecond more on the client's clock than in the world.
+_RESEND_S = 0.2
+_MESSAGE_ID = struct.Struct("<Q")  # a libfranka command opens with the id of the state it answers
 
 
 def _import_franky() -> Any:
@@ -90,13 +97,18 @@ def make_server(body: RobotBody, hand: HandParams, base_pos: Any, base_quat: Any
     robot = _served_robot_class()(body, hand, base_pos, base_quat)
 
     class _Server(FrankaRobotServer):
-        """Notes each UDP command, so the lockstep knows the client has answered."""
+        """Notes the state each UDP command answers, so the lockstep knows the client has."""
 
-        got_command = False
+        answered_id = -1  # the message id of the state the newest command answers
 
         def _handle_udp_command(self, command_data: bytes) -> None:
             super()._handle_udp_command(command_data)
-            self.got_command = True
+            self.answered_id = int(_MESSAGE_ID.unpack_from(command_data)[0])
+
+        @property
+        def next_state_id(self) -> int:
+            """The message id the next state sent will carry (franky-sim counts from 0)."""
+            return int(self._FrankaServer__message_id)
 
     server = _Server(robot, [host])
     server.init()
@@ -282,6 +294,9 @@ class RemoteController:
             self.robot.tick()
             if self._torque_mode():
                 self.server.process_commands()  # the desired torque of the next step
+                # libfranka's start of torque control waits for one state in the
+                # new mode; its first readOnce then reads the first tick's.
+                self.server.send_state()
                 return
             if self._clock() > deadline:
                 raise TimeoutError(
@@ -301,29 +316,31 @@ class RemoteController:
                 self._partner_stamp = partner.stamp_s
                 self._send_pose(*robot.base_pose_of(partner.p_world, partner.q_world))
         robot.tick()
-        server.got_command = False
+        first_id = server.next_state_id  # this tick's states carry this id and the later ones
         server.send_state()
         if not self.client_finished:
             now = self._clock()
             deadline, resend = now + self.answer_timeout_s, now + _RESEND_S
-            while not server.got_command:
+            # A late answer to an earlier tick's re-sent state does not count: the
+            # torque applied is always the client's answer to this tick's state.
+            while True:
                 server.process_commands()
-                if self._clock() > resend:
-                    # No answer yet: libfranka reads a state or two more than it
-                    # answers as torque control starts (the state that confirms the
-                    # mode, then its first readOnce). The same instant again, with
-                    # no time passed: the world waits, nothing is lost.
-                    server.send_state()
-                    resend = self._clock() + _RESEND_S
+                if server.answered_id >= first_id:
+                    self.client_ticks += 1  # its command is applied (torque_control)
+                    break
                 if not self._torque_mode():
                     self.client_finished = True  # motion finished: the robot holds
                     break
-                if self._clock() > deadline:
+                now = self._clock()
+                if now > resend:
+                    # No answer for long: a lost datagram. The same instant again,
+                    # no world time passed (but a millisecond of the client's clock).
+                    server.send_state()
+                    resend = now + _RESEND_S
+                if now > deadline:
                     raise TimeoutError(
                         f"serve: the client sent no command for {self.answer_timeout_s:g} s"
                     )
-            else:
-                self.client_ticks += 1  # the command received is applied (torque_control)
         else:
             server.process_commands()  # idle: franky-sim's joint hold
         return Command(

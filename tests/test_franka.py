@@ -360,3 +360,14 @@ def test_command_echo_measures_the_latency_of_a_known_sequence():
     echo.read([v + 1e-4 for v in a], 8, 0.0080)  # not a's echo: 1e-4 N m off
     echo.read(a, 9, 0.0090)
     assert echo.cycles == [2, 2, 1, 2]
+
+
+def test_the_bridge_settings_the_readme_states():
+    """Echo tolerance 1e-5 N m; a served state re-sent after 0.2 s; the Franka Hand served."""
+    from handoverkit.hardware.franka import CommandEcho
+    from handoverkit.runner import SERVED_HAND
+    from handoverkit.sim import serve
+
+    assert CommandEcho().tol_Nm == 1e-5
+    assert serve._RESEND_S == 0.2
+    assert SERVED_HAND == "franka"

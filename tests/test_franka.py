@@ -223,30 +223,38 @@ def test_handoverkit_run_drives_a_controller_on_the_robot(server, tmp_path, caps
     assert "r2h or h2r" in capsys.readouterr().err
 
 
-def test_run_on_the_robot_reads_the_wrist_wrench_from_a_net_ft_box(server, tmp_path, capsys):
+def test_no_robot_and_no_real_time_kernel_are_clear_errors(server, capsys):
     from handoverkit.cli import main
-    from handoverkit.hardware.ft import FakeNetFT
+
+    assert main(["run", "r2h", "--robot", "libfranka://127.0.0.9", "--seconds", "0.3"]) != 0
+    assert "no robot answered at 127.0.0.9" in capsys.readouterr().err
+    from handoverkit.hardware.franka import _realtime_kernel
+
+    if _realtime_kernel():
+        return  # a real-time kernel: enforce is what it should run with
+    argv = ["run", "r2h", "--robot", f"libfranka://{server}", "--realtime", "enforce"]
+    assert main([*argv, "--seconds", "0.3"]) != 0
+    assert "--realtime ignore" in capsys.readouterr().err
+    assert main(["run", "r2h", "--robot", f"libfranka://{server}", "--seconds", "0.3"]) == 0
+
+
+def test_the_fluid_controller_runs_on_the_robot(server, tmp_path, capsys):
+    """The learned controller (its packaged model) in the loop, RealtimeConfig by flag."""
+    from handoverkit.cli import main
     from handoverkit.recording import read_trial
 
-    xml = tmp_path / "netftapi2.xml"
-    xml.write_text(
-        "<netft><cfgcpf>1000000</cfgcpf><cfgcpt>250000</cfgcpt>"
-        "<scfgfu>N</scfgfu><scfgtu>N-m</scfgtu></netft>"
-    )
-    wrench = [1.0, -2.0, 3.5, 0.1, 0.0, -0.2]
-    url = f"libfranka://{server}"
-    with FakeNetFT(counts_per_force=1e6, counts_per_torque=2.5e5, rate_hz=1000.0) as box:
-        box.set_wrench(wrench)
-        argv = ["run", "r2h", "--robot", url, "--seconds", "0.4", "--dry-run", "--json"]
-        ft = ["--ft", f"netft://{box.host}:{box.port}", "--ft-calibration", str(xml)]
-        assert main([*argv, *ft, "--out", str(tmp_path)]) == 0
-    capsys.readouterr()
-    w = np.asarray(read_trial(tmp_path / "trial.mcap").series("/giver/ft/wrench").values)
-    np.testing.assert_allclose(w[-1], wrench, atol=1e-5)  # the box's reading, not libfranka's
-    assert main([*argv, "--ft", "netft://1.2.3.4"]) != 0  # no calibration
-    assert "--ft-calibration" in capsys.readouterr().err
-    assert main(["run", "r2h", "--ft", "netft://1.2.3.4"]) != 0  # no robot
-    assert "only with --robot" in capsys.readouterr().err
+    argv = ["run", "r2h", "--controller", "fluid", "--robot", f"libfranka://{server}",
+            "--seconds", "1.0", "--realtime", "ignore", "--json",
+            "--out", str(tmp_path)]  # fmt: skip
+    assert main(argv) == 0
+    stats = json.loads(capsys.readouterr().out)
+    assert stats["stopped_by"] == "duration" and stats["cycles"] >= 900, stats
+    trial = read_trial(tmp_path / "trial.mcap")
+    # No partner in sight: it waits, holding its start pose on the torques it computed.
+    assert list(trial.series("/giver/phase").values) == ["wait"]
+    assert len(trial.series("/giver/signal/alpha_hat").t) == stats["cycles"]
+    p = np.asarray(trial.series("/giver/ee/pose").values)[:, :3]
+    assert np.linalg.norm(p[-1] - p[0]) < 0.01
 
 
 def _send_tracked_hand(port, start, ready, stop):

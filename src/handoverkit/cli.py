@@ -106,6 +106,11 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     p.add_argument("--seconds", type=float, default=10.0, help="--robot: how long to run, s")
     p.add_argument(
+        "--realtime", choices=["ignore", "enforce"], default="ignore",
+        help="--robot: libfranka's RealtimeConfig ('enforce' on a real-time kernel, as a "
+        "real robot needs; 'ignore' where the kernel has no real-time support)",
+    )  # fmt: skip
+    p.add_argument(
         "--joint-limits", choices=["fr3", "panda"], default="fr3",
         help="--robot: the arm's joint limits for the safety stop ('panda': the simulated "
         "arm behind 'handoverkit serve')",
@@ -480,7 +485,9 @@ def _run_on_robot(args: argparse.Namespace) -> int:
         run = run_franka(
             party,
             host,
-            params=FrankaParams(dry_run=args.dry_run, joint_limits=args.joint_limits),
+            params=FrankaParams(
+                dry_run=args.dry_run, joint_limits=args.joint_limits, realtime=args.realtime
+            ),
             duration_s=args.seconds,
             wrench_source=wrench_source,
             partner_source=partner_source,

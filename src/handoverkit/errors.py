@@ -52,6 +52,10 @@ class BenchInterruptedError(HandoverError, RuntimeError):
     """
 
 
+class RobotConnectionError(HandoverError, ConnectionError):
+    """A robot, its gripper or a sensor did not answer at the address given."""
+
+
 class NotAvailableError(HandoverError):
     """A feature is not part of this installation or not implemented yet.
 

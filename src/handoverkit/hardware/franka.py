@@ -72,6 +72,7 @@ import dataclasses
 import importlib.util
 import math
 import multiprocessing as mp
+import platform
 import socket
 import subprocess
 import sys
@@ -83,7 +84,7 @@ from typing import Any
 import numpy as np
 
 from handoverkit.control.impedance import ImpedanceController, ImpedanceParams
-from handoverkit.errors import ConfigError, NotAvailableError
+from handoverkit.errors import ConfigError, NotAvailableError, RobotConnectionError
 from handoverkit.party import Command, Observation, Party, Role, TrackedPose
 from handoverkit.spatial import quat_from_matrix
 from handoverkit.trial import Trial
@@ -512,7 +513,7 @@ class GripperWorker:
         connect_timeout_s: how long to wait for the gripper to answer, s.
 
     Raises:
-        ConnectionError: the gripper did not answer in time.
+        RobotConnectionError: the gripper did not answer in time.
     """
 
     def __init__(
@@ -537,7 +538,7 @@ class GripperWorker:
         while not self._state[2] > 0.5:
             if not self._proc.is_alive() or time.monotonic() > deadline:
                 self.close()
-                raise ConnectionError(
+                raise RobotConnectionError(
                     f"the gripper at {host} did not answer within {connect_timeout_s} s"
                 )
             time.sleep(0.01)
@@ -676,7 +677,8 @@ def run_franka(
     Raises:
         NotAvailableError: pylibfranka is not installed.
         ConfigError: bad settings.
-        Whatever connecting raises (libfranka's ``NetworkException`` names the host).
+        NotAvailableError: ``realtime="enforce"`` on a kernel without real-time support.
+        RobotConnectionError: no robot (or gripper) answered at ``host``.
     """
     pf = _import_pylibfranka()
     params = params or FrankaParams()
@@ -685,7 +687,22 @@ def run_franka(
     realtime = (
         pf.RealtimeConfig.kIgnore if params.realtime == "ignore" else (pf.RealtimeConfig.kEnforce)
     )
-    robot = pf.Robot(host, realtime)
+    if params.realtime == "enforce" and not _realtime_kernel():
+        # Checked before connecting: libfranka connects first, then refuses.
+        raise NotAvailableError(
+            "realtime='enforce': this kernel has no real-time support (no PREEMPT_RT, no "
+            "/sys/kernel/realtime); a robot's control PC needs one; realtime='ignore' "
+            "(--realtime ignore) only where none is, for loopback tests"
+        )
+    try:
+        robot = pf.Robot(host, realtime)
+    except pf.RealtimeException as exc:
+        raise NotAvailableError(
+            f"{exc} (realtime='enforce'): run on a real-time kernel, as a robot's control PC "
+            "must; realtime='ignore' (--realtime ignore) only where none is, for loopback tests"
+        ) from None
+    except pf.NetworkException as exc:
+        raise RobotConnectionError(f"no robot answered at {host}: {exc}") from None
     model = robot.load_model()
     gripper = (
         GripperWorker(host, params.gripper_speed_mps, params.open_width_m)
@@ -810,6 +827,17 @@ def run_franka(
         stats["commands_echoed"] = len(echo.cycles)
     trial.meta["stats"] = stats
     return FrankaRun(trial=trial, stats=stats)
+
+
+def _realtime_kernel() -> bool:
+    """Whether this kernel is a real-time one (as libfranka judges it)."""
+    try:
+        with open("/sys/kernel/realtime") as fh:
+            if fh.read().strip() == "1":
+                return True
+    except OSError:
+        pass
+    return "PREEMPT_RT" in platform.uname().version
 
 
 def _width(gripper: GripperWorker | None) -> float:

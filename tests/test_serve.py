@@ -40,7 +40,7 @@ def test_a_threshold_handover_runs_across_the_libfranka_protocol(tmp_path):
              "--tracker-to", f"127.0.0.1:{port}", "--out", str(served)]  # fmt: skip
     run = [*hk, "run", "r2h", "--controller", "threshold", "--robot", f"libfranka://{HOST}",
            "--joint-limits", "panda", "--tracker", f"udp://127.0.0.1:{port}",
-           "--seconds", "3.5", "--json", "--out", str(client)]  # fmt: skip
+           "--seconds", "4.5", "--json", "--out", str(client)]  # fmt: skip
     server = subprocess.Popen(serve, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = server.stdout.readline()
@@ -63,12 +63,15 @@ def test_a_threshold_handover_runs_across_the_libfranka_protocol(tmp_path):
     assert metrics["success"] is True, metrics
     assert metrics["passing_time_s"] > 0.0
     assert json.loads(out.strip().splitlines()[-1])["success"] is True
-    # Each world tick had the client's answer (after the trial's end the robot is
-    # frozen and the server answers alone until the client finishes).
+    # Each world tick had the client's answer while both ran: after the trial's end
+    # the robot is frozen and the server answers alone until the client finishes;
+    # a client that finishes first leaves the world to run on with the robot held.
+    # (Which ends first depends on the gripper, whose commands take wall-clock time,
+    # as on a robot: the release lands 20-600 ms of world time after it is asked.)
     world = read_trial(served / "trial.mcap")
     ticks = world.meta["served"]["client_ticks"]
-    assert abs(ticks - 1000.0 * metrics["sim_time_s"]) <= 2, (ticks, metrics["sim_time_s"])
-    assert ticks <= stats["cycles"]
+    both = min(stats["cycles"], 1000.0 * metrics["sim_time_s"])
+    assert abs(ticks - both) <= 2, (ticks, stats["cycles"], metrics["sim_time_s"])
 
     # The client's account, from its own sensing: it approached, released, retracted.
     own = read_trial(client / "trial.mcap")

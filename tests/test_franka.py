@@ -204,8 +204,9 @@ def test_the_gripper_opens_and_closes_on_command(server):
     w = run.trial.series("/giver/grip/width")
     widths = np.asarray(w.values)[:, 0]
     t = np.asarray(w.t)
-    assert np.nanmax(widths[t < 1.5]) > 0.07  # opened on a zero-force command
-    assert widths[-1] < 0.02  # closed on the 20 N grasp (nothing between the fingers)
+    assert np.nanmax(widths[t < 1.5]) > 0.07, run.stats  # opened on a zero-force command
+    assert widths[-1] < 0.02, run.stats  # closed on the 20 N grasp (nothing between the fingers)
+    assert run.stats["gripper_failures"] == 0
 
 
 def test_handoverkit_run_drives_a_controller_on_the_robot(server, tmp_path, capsys):
@@ -379,3 +380,44 @@ def test_the_bridge_settings_the_readme_states():
     assert CommandEcho().tol_Nm == 1e-5
     assert serve._RESEND_S == 0.2
     assert SERVED_HAND == "franka"
+
+
+def test_the_gripper_process_tries_a_failed_command_again(monkeypatch):
+    """A move that fails twice is carried out on its third try; five failed reads end it."""
+    import queue
+
+    from handoverkit.hardware import franka
+
+    commands: queue.Queue = queue.Queue()
+
+    class FakeGripper:
+        def __init__(self, host, fail_reads=False):
+            self.moves, self.reads, self.fail_reads = 0, 0, fail_reads
+
+        def read_once(self):
+            self.reads += 1
+            if self.fail_reads:
+                raise RuntimeError("libfranka: UDP receive: Timeout")
+            if self.reads == 8:
+                commands.put(None)  # the parent closes
+            return SimpleNamespace(width=0.04, is_grasped=False)
+
+        def move(self, width, speed):
+            self.moves += 1
+            if self.moves <= 2:
+                raise RuntimeError("libfranka gripper: command failed")
+
+    fake = FakeGripper("h")
+    pf = SimpleNamespace(Gripper=lambda h: fake)
+    monkeypatch.setattr(franka, "_import_pylibfranka", lambda: pf)
+    state = [float("nan"), 0.0, 0.0, 0.0]
+    commands.put(0.0)
+    franka._gripper_main("h", commands, state, 0.1, 0.08)
+    assert fake.moves == 3  # sent once, tried three times
+    assert state[3] == 2 and state[2] == 1.0 and state[0] == 0.04  # two failures, then ok
+
+    gone = FakeGripper("h", fail_reads=True)
+    pf = SimpleNamespace(Gripper=lambda h: gone)
+    state = [float("nan"), 0.0, 0.0, 0.0]
+    franka._gripper_main("h", commands, state, 0.1, 0.08)  # returns: the gripper is gone
+    assert gone.reads == 5 and state[2] == 0.0 and state[3] == 5

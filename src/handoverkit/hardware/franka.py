@@ -465,20 +465,39 @@ def franky_sim_server(host: str = "127.0.0.1", timeout_s: float = 60.0) -> Itera
 # --------------------------------------------------------------------------- the gripper
 
 
+_GRIPPER_TRIES = 3  # a failed gripper command is tried this often before it is given up
+_GRIPPER_READ_FAILURES = 5  # consecutive failed state reads that end the gripper process
+
+
 def _gripper_main(host: str, commands: Any, state: Any, speed: float, open_w: float) -> None:
-    """The gripper process: executes the latest command, publishes width and grasp."""
+    """The gripper process: executes the latest command, publishes width, grasp and health.
+
+    ``state`` is ``[width, grasped, ok, failures]``: ``ok`` is 1 while the last
+    state read and the last command succeeded; ``failures`` counts the failed
+    reads and command tries. A failed command is tried again (a command is
+    sent once: the parent sends only changes); a newer command replaces it.
+    """
     import queue
 
     pf = _import_pylibfranka()
     gripper = pf.Gripper(host)
-    last: float | None = None
+    last: float | None = None  # the last command carried out
+    pending: float | None = None  # a command to carry out, and its tries left
+    tries = 0
+    read_failures = 0
     while True:
         try:
             s = gripper.read_once()
-        except RuntimeError:  # the gripper is gone (libfranka's NetworkException): reported
-            state[2] = 0.0
-            return
-        state[0], state[1], state[2] = float(s.width), 1.0 if s.is_grasped else 0.0, 1.0
+        except RuntimeError:  # a timeout, or the gripper gone (libfranka's NetworkException)
+            state[2], state[3] = 0.0, state[3] + 1.0
+            read_failures += 1
+            if read_failures >= _GRIPPER_READ_FAILURES:
+                return
+            continue
+        read_failures = 0
+        state[0], state[1] = float(s.width), 1.0 if s.is_grasped else 0.0
+        if pending is None:
+            state[2] = 1.0
         try:
             cmd = commands.get(timeout=0.02)
             while True:  # only the newest counts
@@ -487,20 +506,28 @@ def _gripper_main(host: str, commands: Any, state: Any, speed: float, open_w: fl
                 except queue.Empty:
                     break
         except queue.Empty:
-            continue
+            cmd = False  # nothing new
         if cmd is None:
             return
-        force = float(cmd)
-        if last is not None and (force > 0.0) == (last > 0.0) and abs(force - last) < 1.0:
+        if cmd is not False:
+            force = float(cmd)
+            if last is None or (force > 0.0) != (last > 0.0) or abs(force - last) >= 1.0:
+                pending, tries = force, _GRIPPER_TRIES
+        if pending is None:
             continue
-        last = force
         try:
-            if force > 0.0:
-                gripper.grasp(0.0, speed, force, 0.1, 0.1)
+            if pending > 0.0:
+                gripper.grasp(0.0, speed, pending, 0.1, 0.1)
             else:
                 gripper.move(open_w, speed)
         except RuntimeError:
-            state[2] = 0.0  # a failed command: reported, the loop goes on
+            state[2], state[3] = 0.0, state[3] + 1.0
+            tries -= 1
+            if tries <= 0:
+                last, pending = pending, None  # given up: reported by the failures
+        else:
+            last, pending = pending, None
+            state[2] = 1.0
 
 
 class GripperWorker:
@@ -525,7 +552,7 @@ class GripperWorker:
     ) -> None:
         ctx = mp.get_context("spawn")
         self._commands = ctx.Queue()
-        self._state = ctx.Array("d", [float("nan"), 0.0, 0.0])
+        self._state = ctx.Array("d", [float("nan"), 0.0, 0.0, 0.0])
         self._proc = ctx.Process(
             target=_gripper_main,
             args=(host, self._commands, self._state, speed_mps, open_width_m),
@@ -565,6 +592,11 @@ class GripperWorker:
     def ok(self) -> bool:
         """Whether the gripper is connected and its last command did not fail."""
         return self._state[2] > 0.5 and self._proc.is_alive()
+
+    @property
+    def failures(self) -> int:
+        """Failed state reads and command tries so far."""
+        return int(self._state[3])
 
     def close(self) -> None:
         """Stop the process (the fingers stay where they are: whatever is held stays held)."""
@@ -815,6 +847,8 @@ def run_franka(
     stats["wall_time_s"] = wall
     stats["loop_rate_hz"] = stats["cycles"] / wall if wall > 0 else float("nan")
     stats["control_command_success_rate_min"] = success_min
+    if gripper is not None:
+        stats["gripper_failures"] = gripper.failures
     if compute_s:  # from readOnce's return to writeOnce: the client's share of the 1 ms
         c = np.asarray(compute_s) * 1e6
         stats["cycle_compute_us_median"] = float(np.median(c))

@@ -204,8 +204,9 @@ def test_the_gripper_opens_and_closes_on_command(server):
     w = run.trial.series("/giver/grip/width")
     widths = np.asarray(w.values)[:, 0]
     t = np.asarray(w.t)
-    assert np.nanmax(widths[t < 1.5]) > 0.07, run.stats  # opened on a zero-force command
-    assert widths[-1] < 0.02, run.stats  # closed on the 20 N grasp (nothing between the fingers)
+    seen = (run.stats["gripper_failures"], widths[::250].round(4).tolist())
+    assert np.nanmax(widths[t < 1.5]) > 0.07, seen  # opened on a zero-force command
+    assert widths[-1] < 0.02, seen  # closed on the 20 N grasp (nothing between the fingers)
     assert run.stats["gripper_failures"] == 0
 
 

@@ -198,14 +198,16 @@ def test_leaving_the_workspace_is_a_safety_stop(server):
 
 
 def test_the_gripper_opens_and_closes_on_command(server):
-    party = Hold(grips=((0.0, 0.0), (1.5, 20.0)))
-    run = run_franka(party, server, params=FrankaParams(), duration_s=3.5, go_at_s=None)
+    # Generous windows: the gripper is its own process and its own protocol, in
+    # wall-clock time, and the robot's clock runs on without it.
+    party = Hold(grips=((0.0, 0.0), (2.5, 20.0)))
+    run = run_franka(party, server, params=FrankaParams(), duration_s=5.0, go_at_s=None)
     assert run.stats["stopped_by"] == "duration", run.stats
     w = run.trial.series("/giver/grip/width")
     widths = np.asarray(w.values)[:, 0]
     t = np.asarray(w.t)
     seen = (run.stats["gripper_failures"], widths[::250].round(4).tolist())
-    assert np.nanmax(widths[t < 1.5]) > 0.07, seen  # opened on a zero-force command
+    assert np.nanmax(widths[t < 2.5]) > 0.07, seen  # opened on a zero-force command
     assert widths[-1] < 0.02, seen  # closed on the 20 N grasp (nothing between the fingers)
     assert run.stats["gripper_failures"] == 0
 

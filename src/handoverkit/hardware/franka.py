@@ -425,7 +425,7 @@ def franky_sim_server(host: str = "127.0.0.1", timeout_s: float = 60.0) -> Itera
     TCP 1337 (robot) and 1338 (gripper), the 1 kHz state over UDP; it
     compensates gravity as a real FR3 does, never reports external forces
     or errors, and runs below real time on a small machine. Yields the host
-    once the robot port answers; stops the server on exit.
+    once the robot's and the gripper's ports answer; stops the server on exit.
 
     Raises:
         NotAvailableError: franky-sim is not installed.
@@ -443,8 +443,9 @@ def franky_sim_server(host: str = "127.0.0.1", timeout_s: float = 60.0) -> Itera
     try:
         deadline = time.monotonic() + timeout_s
         while True:
-            try:
+            try:  # the robot's port and the gripper's: both must answer
                 socket.create_connection((host, 1337), timeout=0.2).close()
+                socket.create_connection((host, 1338), timeout=0.2).close()
                 break
             except OSError:
                 if proc.poll() is not None or time.monotonic() > deadline:

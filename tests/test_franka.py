@@ -175,11 +175,17 @@ def test_the_arm_follows_the_commanded_impedance(server):
 
 
 def test_dry_run_writes_no_torque_and_records_what_it_would_have(server):
-    party = Hold(offset=(0.0, 0.0, 0.03))
-    run = run_franka(party, server, params=_no_gripper(dry_run=True), duration_s=0.8)
+    party = Hold(offset=(0.0, 0.0, 0.03), grips=((0.0, 20.0),))
+    run = run_franka(party, server, params=FrankaParams(dry_run=True), duration_s=1.2)
     pose = run.trial.values("/giver/ee/pose")
     assert np.linalg.norm(pose[-1, :3] - party.p0) < 0.003  # the robot held itself
     assert np.max(np.abs(run.trial.values("/giver/cmd/torque"))) > 1.0  # what it would have sent
+    # The gripper is left alone (a 20 N grasp would close it within 0.8 s); the
+    # command is recorded.
+    widths = run.trial.values("/giver/grip/width")[:, 0]
+    assert np.nanmin(widths) > 0.01  # open enough that a grasp would show
+    assert np.nanmax(widths) - np.nanmin(widths) < 1e-3, widths[::200]
+    assert np.all(run.trial.values("/giver/grip/force_cmd") == 20.0)
 
 
 def test_an_exception_stops_the_loop_cleanly_and_the_robot_stays_usable(server):

@@ -29,8 +29,8 @@ in its stiffness frame ``K`` (``O_T_EE EE_T_K``), the same sense as the
 simulation's tool-on-arm F/T reading; the controllers tare it at rest, as
 they tare a real F/T sensor.
 
-The gripper. pylibfranka's ``Gripper`` calls block (a grasp takes 0.4-1 s)
-and hold the interpreter lock, so they run in their own process
+The gripper. pylibfranka's ``Gripper`` calls block (a grasp takes 0.4-1 s),
+so they run in their own process, away from the 1 kHz loop's interpreter
 (:class:`GripperWorker`), which is sent the latest grip command: a force
 above 0 grasps with that force (inner and outer tolerance wide enough for
 any object the fingers close on), 0 opens. The worker reports the width and
@@ -48,8 +48,9 @@ discontinuity reflex); the loop stops cleanly (zero torque with
 on any exception in the controller or the robot and on Ctrl-C. The gripper
 is never opened by a stop: whatever it holds it keeps holding. With
 ``dry_run`` the controller runs on the live state but zero torque is written
-(the robot holds itself by its own gravity compensation) and the torques it
-would have commanded are recorded. ``realtime`` chooses libfranka's
+(the robot holds itself by its own gravity compensation) and the gripper is
+not commanded (a release would drop what it holds); the torques and grip
+forces it would have commanded are recorded. ``realtime`` chooses libfranka's
 ``RealtimeConfig``: ``"ignore"`` where the kernel has no real-time support
 (this machine), ``"enforce"`` on a lab's real-time kernel.
 
@@ -176,7 +177,8 @@ class FrankaParams:
 
     Attributes:
         realtime: ``"ignore"`` (no real-time kernel) or ``"enforce"``.
-        dry_run: run the controller on the live state, write zero torque.
+        dry_run: run the controller on the live state, write zero torque, leave
+            the gripper alone (what it would have commanded is recorded).
         max_torque_rate_Nm_s: limit on each commanded torque's rate, N m/s,
             below libfranka's 1000 N m/s reflex.
         joint_margin_rad: stop when a joint is this close to its limit, rad.
@@ -819,7 +821,7 @@ def run_franka(
             control.writeOnce(out)
             if not (done or params.dry_run):  # a dry run's zeros all look alike
                 echo.sent(tau_out, cycle, t_write)
-            if gripper is not None:
+            if gripper is not None and not params.dry_run:  # a dry run's release would drop it
                 gripper.command(cmd.grip_force_N)
             _record(trial, prefix, t, obs, arrays, cmd, tau, gripper)
             if cmd.phase != phase:  # text topics on change

@@ -52,8 +52,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 from pathlib import Path
-from types import TracebackType
-from typing import Any, NamedTuple, Protocol, Self, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 from xml.etree import ElementTree
 
 import numpy as np
@@ -65,6 +64,7 @@ from handoverkit.errors import (
     MissingFileError,
     SensorError,
 )
+from handoverkit.hardware import ClosesOnExit
 
 __all__ = [
     "ATI_TYPICAL_COUNTS_PER_UNIT",
@@ -460,7 +460,7 @@ _NAN_WRENCH = np.full(6, np.nan)
 _NAN_WRENCH.setflags(write=False)
 
 
-class NetFTSource:
+class NetFTSource(ClosesOnExit):
     """The wrist wrench streamed by an ATI Net F/T box over RDT (UDP).
 
     Opens a non-blocking UDP socket to ``host:port`` and sends the start
@@ -733,17 +733,6 @@ class NetFTSource:
         """The socket's descriptor (for a selector or an event loop)."""
         return self._sock.fileno()
 
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
     def __repr__(self) -> str:
         return f"NetFTSource({self._host!r}, {self._port})"
 
@@ -803,7 +792,7 @@ _IDLE_POLL_S = 0.01
 """How often the fake's thread looks at its stop flag when nothing else wakes it, s."""
 
 
-class FakeNetFT:
+class FakeNetFT(ClosesOnExit):
     """A Net F/T box on 127.0.0.1: answers RDT requests, for tests and for work without a box.
 
     A UDP server on an ephemeral loopback port (:attr:`port`), served by one
@@ -964,17 +953,6 @@ class FakeNetFT:
             self._changed.notify_all()
         self._thread.join(timeout=5.0)
         self._sock.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         return f"FakeNetFT(port={self.port})"

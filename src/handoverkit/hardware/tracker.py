@@ -36,12 +36,11 @@ import socket
 import struct
 import time
 from collections.abc import Callable
-from types import TracebackType
-from typing import Self
 
 import numpy as np
 
 from handoverkit.errors import ConfigError, InputError
+from handoverkit.hardware import ClosesOnExit
 from handoverkit.party import TrackedPose
 
 __all__ = [
@@ -124,7 +123,7 @@ def decode_pose(data: bytes) -> tuple[int, float, np.ndarray, np.ndarray]:
     return int(seq), float(stamp), v[:3].copy(), q / n
 
 
-class UdpPoseSource:
+class UdpPoseSource(ClosesOnExit):
     """The partner's hand poses streamed over UDP (module docstring); a ``partner_source``.
 
     Binds a non-blocking UDP socket to ``host:port``. Calling the source with
@@ -222,19 +221,8 @@ class UdpPoseSource:
         """Close the socket (idempotent)."""
         self._sock.close()
 
-    def __enter__(self) -> Self:
-        return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-
-class PoseSender:
+class PoseSender(ClosesOnExit):
     """Sends pose datagrams to ``host:port`` (a forwarder's reference, and the tests' tracker)."""
 
     def __init__(self, host: str, port: int) -> None:
@@ -255,14 +243,3 @@ class PoseSender:
     def close(self) -> None:
         """Close the socket."""
         self._sock.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

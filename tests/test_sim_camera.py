@@ -54,21 +54,6 @@ def _flat_lighting(spec: mujoco.MjSpec) -> None:
     spec.visual.headlight.specular = [0.0, 0.0, 0.0]
 
 
-@pytest.fixture(scope="module")
-def gl() -> None:
-    """Skip (with the reason) where this machine cannot make an OpenGL context at all."""
-    spec = mujoco.MjSpec()
-    add_pinhole_camera(
-        spec.worldbody, "probe", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), ODD_INTRINSICS
-    )
-    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.1, 0, 0], pos=[0, 0, 1])
-    try:
-        with CameraRenderer(spec.compile(), "probe") as r:
-            r.wait_ready()
-    except NotAvailableError as exc:
-        pytest.skip(f"no OpenGL context on this machine: {exc}")
-
-
 # ------------------------------------------------------------------ parameters
 
 

@@ -18,7 +18,6 @@ import mujoco
 import numpy as np
 import pytest
 
-from handoverkit.errors import NotAvailableError
 from handoverkit.objects import OBJECTS
 from handoverkit.runner import RunOptions, build_config, build_world
 from handoverkit.scenario import DEFAULT_EYE_IN_HAND
@@ -27,23 +26,6 @@ from handoverkit.spatial import matrix_from_quat, quat_from_axis_angle, quat_mul
 pytest.importorskip("cv2")
 
 BOX = OBJECTS["box-large"]
-
-
-@pytest.fixture(scope="module")
-def gl() -> None:
-    from handoverkit.perception.homography import CameraIntrinsics
-    from handoverkit.sim.camera import CameraRenderer, add_pinhole_camera
-
-    spec = mujoco.MjSpec()
-    add_pinhole_camera(
-        spec.worldbody, "probe", (0, 0, 0), (1, 0, 0, 0), CameraIntrinsics.d435i_320x240()
-    )
-    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.1, 0, 0], pos=[0, 0, 1])
-    try:
-        with CameraRenderer(spec.compile(), "probe") as r:
-            r.wait_ready()
-    except NotAvailableError as exc:
-        pytest.skip(f"no OpenGL context on this machine: {exc}")
 
 
 def test_tracking_a_rendered_moving_box_keeps_its_corners_within_a_pixel(gl):

@@ -62,7 +62,8 @@ def test_a_threshold_handover_runs_across_the_libfranka_protocol(tmp_path):
     assert metrics["controller"] == "libfranka-client"
     assert metrics["success"] is True, metrics
     assert metrics["passing_time_s"] > 0.0
-    assert json.loads(out.strip().splitlines()[-1])["success"] is True
+    printed = json.loads(out.strip().splitlines()[-1])
+    assert printed["success"] is True and printed["passing_time_s"] == metrics["passing_time_s"]
     # Each world tick had the client's answer while both ran: after the trial's end
     # the robot is frozen and the server answers alone until the client finishes;
     # a client that finishes first leaves the world to run on with the robot held.

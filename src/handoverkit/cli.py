@@ -355,7 +355,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         write_trial(res.trial, args.out / "trial.mcap")
         write_json_atomic(metrics, args.out / "metrics.json")
-    print(json.dumps({k: metrics.get(k) for k in ("success", "failure", "total_time_s")}))
+    summary = ("success", "failure", "passing_time_s", "total_time_s")
+    print(json.dumps({k: metrics.get(k) for k in summary}))
     return EXIT_OK
 
 
